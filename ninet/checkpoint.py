@@ -1,0 +1,172 @@
+"""Self-describing checkpoints: safetensors weights with JSON metadata in the header. Never unpickles.
+
+A checkpoint ``model.safetensors`` holds the weights and, under the header key ``ninet``, a JSON
+object: format version, variant, the full resolved config (overrides included), ninet and torch
+versions, creation time and any metrics. Training state (optimizer, step, RNG) lives in its own
+file (:mod:`ninet.training_state`), so a deployable checkpoint carries weights only.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors import SafetensorError, safe_open
+from safetensors.torch import save_file
+
+from ninet.config import NINetConfig
+from ninet.errors import CheckpointError, ConfigError
+
+FORMAT_VERSION = 1
+METADATA_KEY = "ninet"
+_LFS_POINTER = b"version https://git-lfs"
+
+
+def _versions() -> dict[str, str]:
+    from ninet import __version__
+
+    return {"ninet": __version__, "torch": torch.__version__, "python": platform.python_version()}
+
+
+def atomic_write(path: Path, write) -> None:
+    """Call ``write(tmp_path)``, fsync, then rename over ``path``: a reader never sees a torn file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        with open(tmp, "rb+") as handle:
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+        dir_fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)
+        finally:
+            os.close(dir_fd)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def save_checkpoint(path: str | Path, model: torch.nn.Module, metrics: dict[str, Any] | None = None, **info: Any) -> Path:
+    """Write ``model``'s weights and self-description to ``path`` (a ``.safetensors`` file), atomically.
+
+    Args:
+        path: destination file.
+        model: a NINet (anything with a ``config`` :class:`NINetConfig`).
+        metrics: e.g. ``{"epe": 1.2}``; stored as JSON.
+        **info: further JSON-serialisable metadata (training command, data, steps, …).
+    """
+    config = getattr(model, "config", None)
+    if not isinstance(config, NINetConfig):
+        raise CheckpointError("save_checkpoint needs a model built by ninet.create_model (it has no .config)")
+    meta = {
+        "format_version": FORMAT_VERSION,
+        "variant": config.name,
+        "config": config.to_dict(),
+        "versions": _versions(),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "metrics": metrics or {},
+        **info,
+    }
+    tensors = {k: v.detach().to("cpu").contiguous() for k, v in model.state_dict().items()}
+    path = Path(path)
+    atomic_write(path, lambda tmp: save_file(tensors, str(tmp), metadata={METADATA_KEY: json.dumps(meta)}))
+    return path
+
+
+def _check_file(path: Path) -> None:
+    if not path.exists():
+        raise CheckpointError(f"{path}: no such file")
+    if not path.is_file():
+        raise CheckpointError(f"{path}: not a file")
+    with open(path, "rb") as handle:
+        head = handle.read(64)
+    if head.startswith(_LFS_POINTER):
+        raise CheckpointError(f"{path}: a Git LFS pointer, not the weights (run 'git lfs pull')")
+    if len(head) < 8:
+        raise CheckpointError(f"{path}: too short to be a safetensors file ({len(head)} bytes)")
+
+
+def read_metadata(path: str | Path) -> dict[str, Any]:
+    """The checkpoint's JSON metadata, without loading the weights."""
+    path = Path(path)
+    _check_file(path)
+    try:
+        with safe_open(str(path), framework="pt") as handle:
+            header = handle.metadata() or {}
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise CheckpointError(f"{path}: not a valid safetensors file ({exc})") from None
+    if METADATA_KEY not in header:
+        raise CheckpointError(f"{path}: a safetensors file without ninet metadata (not a ninet checkpoint)")
+    try:
+        meta = json.loads(header[METADATA_KEY])
+    except json.JSONDecodeError as exc:
+        raise CheckpointError(f"{path}: corrupt ninet metadata ({exc})") from None
+    if not isinstance(meta, dict) or not isinstance(meta.get("config"), dict):
+        raise CheckpointError(f"{path}: ninet metadata has no config")
+    if meta.get("format_version", 0) > FORMAT_VERSION:
+        raise CheckpointError(f"{path}: format version {meta['format_version']} is newer than this ninet reads ({FORMAT_VERSION})")
+    return meta
+
+
+def read_tensors(path: str | Path, device: str | torch.device = "cpu") -> dict[str, torch.Tensor]:
+    """All tensors of a safetensors file."""
+    path = Path(path)
+    _check_file(path)
+    try:
+        with safe_open(str(path), framework="pt", device=str(device)) as handle:
+            return {key: handle.get_tensor(key) for key in handle.keys()}
+    except (SafetensorError, OSError, ValueError, RuntimeError) as exc:
+        raise CheckpointError(f"{path}: cannot read tensors ({exc})") from None
+
+
+def load_weights(model: torch.nn.Module, path: str | Path, device: str | torch.device = "cpu") -> None:
+    """Load ``path``'s weights into ``model`` strictly.
+
+    Raises:
+        CheckpointError: naming missing, unexpected and shape-mismatched keys.
+    """
+    tensors = read_tensors(path, device)
+    expected = model.state_dict()
+    missing = sorted(set(expected) - set(tensors))
+    unexpected = sorted(set(tensors) - set(expected))
+    mismatched = sorted(k for k in set(expected) & set(tensors) if expected[k].shape != tensors[k].shape)
+    if missing or unexpected or mismatched:
+        variant = getattr(getattr(model, "config", None), "name", type(model).__name__)
+        parts = []
+        for label, keys in (("missing", missing), ("unexpected", unexpected), ("shape-mismatched", mismatched)):
+            if keys:
+                shown = ", ".join(keys[:5]) + (f" (+{len(keys) - 5} more)" if len(keys) > 5 else "")
+                parts.append(f"{len(keys)} {label} keys: {shown}")
+        raise CheckpointError(f"{path}: weights do not fit variant '{variant}': " + "; ".join(parts))
+    model.load_state_dict(tensors, strict=True)
+
+
+def load_checkpoint(path: str | Path, device: str | torch.device = "cpu", **overrides: Any):
+    """Rebuild the model a checkpoint describes and load its weights.
+
+    Args:
+        path: a ``.safetensors`` checkpoint written by :func:`save_checkpoint`.
+        device: where to put the model.
+        **overrides: config fields that do not change the weights (e.g. ``propagation_iterations``).
+
+    Returns:
+        ``(model, metadata)``; the model is in eval mode.
+    """
+    from ninet.models.ninet import NINet
+
+    meta = read_metadata(path)
+    try:
+        config = NINetConfig.from_dict({**meta["config"], **overrides})
+    except (ConfigError, TypeError) as exc:
+        raise CheckpointError(f"{path}: config in the checkpoint is not valid here ({exc})") from None
+    model = NINet(config)
+    load_weights(model, path, device)
+    return model.to(device).eval(), meta

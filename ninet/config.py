@@ -1,0 +1,142 @@
+"""The resolved configuration of one NINet variant: module flags, width and the spec's options.
+
+A variant file (``variants/NAME.toml``) sets the flags of one row of the paper's Table 1;
+everything else keeps the defaults below, which follow the paper. Every option the spec
+lists as "paper vs authors' code" is a field here, so a variant is an override, never a fork.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+from ninet.errors import ConfigError
+
+#: Named widths: channel multipliers applied to every channel count of the spec.
+#: ``full`` is the paper's network (≈146 M parameters for arl-ndp). ``lite`` (¼ width,
+#: ≈1/16 of the parameters and FLOPs) is what a 2-core CPU trains in about an hour: a
+#: quarter-width DispNetC-style network takes ≈0.25 s per batch-4 step at 192×448 in bf16 here,
+#: so an hour is ≈14 k steps, past the ≈4 k-step plateau seen on synthetic data.
+WIDTHS: dict[str, float] = {"full": 1.0, "lite": 0.25}
+DEFAULT_WIDTH = "lite"
+PROPAGATIONS = ("none", "local", "nonlocal")
+AFFINITY_NORMALISATIONS = ("paper", "nlspn")
+
+
+@dataclass(frozen=True)
+class NINetConfig:
+    """Everything that defines one network. Field docs give the spec section and tag."""
+
+    name: str = "custom"
+    #: the row of Table 1 this variant reproduces
+    paper_row: str = ""
+    description: str = ""
+    # --- Table 1 module flags -------------------------------------------------------------
+    #: surface-normal sub-net whose normals feed the residual and propagation stages (§5)
+    normal_branch: bool = True
+    #: error attention in the residual stage, Eq. 7 (§9a)
+    attention: bool = True
+    #: k×k dynamic local-affinity filtering, Eq. 8 (§9b)
+    dynamic_filtering: bool = True
+    #: "none", "local" (LDP, Eq. 2–3) or "nonlocal" (NDP, Eq. 4–6)
+    propagation: str = "nonlocal"
+    # --- sizes ----------------------------------------------------------------------------
+    #: maximum disparity in full-resolution pixels; the 1/8 correlation has max_disp/8 levels
+    max_disp: int = 192
+    #: "lite", "full", or a positive float channel multiplier
+    width: str | float = DEFAULT_WIDTH
+    # --- options (paper default, authors' code alternative) --------------------------------
+    #: Eq. 5 denominator: "paper" = max(eps, Σ|a c|) [P]; "nlspn" = max(1, Σ|a c|) [N]
+    affinity_normalisation: str = "paper"
+    affinity_eps: float = 1e-6
+    #: initial γ of a = tanh(â)/γ [N]
+    affinity_gamma: float = 0.5
+    #: propagation iterations per scale (1 in the authors' code [C])
+    propagation_iterations: int = 1
+    #: weight of the propagated disparity: d ← (1−w)·d + w·d̃; 1.0 paper, 0.3 authors' code [C]
+    propagation_fusion: float = 1.0
+    #: normal sub-net on its own feature encoder and correlation, as the authors' code does [C]
+    separate_normal_encoder: bool = False
+    #: freeze the normal sub-net's weights (the authors' code trains it separately) [C]
+    freeze_normal: bool = False
+    #: EDNet squeezed 3-D concatenation volume beside the correlation, +24 channels [C]
+    squeezed_volume: bool = False
+    #: k of the k×k dynamic filter (Eq. 8)
+    dynamic_kernel: int = 3
+    #: divide the Sobel kernel to a true derivative for normal ground truth [R];
+    #: False keeps the authors' unnormalised Scharr kernel [C]
+    normal_gt_normalised_kernel: bool = True
+
+    def __post_init__(self) -> None:
+        if self.propagation not in PROPAGATIONS:
+            raise ConfigError(f"propagation must be one of {', '.join(PROPAGATIONS)}, got '{self.propagation}'")
+        if self.affinity_normalisation not in AFFINITY_NORMALISATIONS:
+            raise ConfigError(
+                f"affinity_normalisation must be one of {', '.join(AFFINITY_NORMALISATIONS)},"
+                f" got '{self.affinity_normalisation}'"
+            )
+        if self.max_disp <= 0 or self.max_disp % 8:
+            raise ConfigError(f"max_disp must be a positive multiple of 8, got {self.max_disp}")
+        if self.propagation_iterations < 1:
+            raise ConfigError(f"propagation_iterations must be ≥ 1, got {self.propagation_iterations}")
+        if not 0.0 < self.propagation_fusion <= 1.0:
+            raise ConfigError(f"propagation_fusion must be in (0, 1], got {self.propagation_fusion}")
+        if self.dynamic_kernel < 1 or self.dynamic_kernel % 2 == 0:
+            raise ConfigError(f"dynamic_kernel must be an odd positive integer, got {self.dynamic_kernel}")
+        if self.separate_normal_encoder and not self.normal_branch:
+            raise ConfigError("separate_normal_encoder needs normal_branch = true")
+        width_multiplier(self.width)  # validates
+
+    @property
+    def width_multiplier(self) -> float:
+        return width_multiplier(self.width)
+
+    @property
+    def has_confidence(self) -> bool:
+        """Confidence head and loss exist only where propagation is on (§12)."""
+        return self.propagation != "none"
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def replace(self, **overrides: Any) -> "NINetConfig":
+        """A copy with ``overrides`` applied; unknown keys raise ConfigError listing the valid ones."""
+        return NINetConfig.from_dict({**self.to_dict(), **overrides})
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> "NINetConfig":
+        known = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - set(known))
+        if unknown:
+            raise ConfigError(f"unknown option(s) {', '.join(unknown)}; valid options: {', '.join(known)}")
+        for key, value in values.items():
+            _check_type(key, value, known[key].type)
+        return cls(**values)
+
+
+def width_multiplier(width: str | float) -> float:
+    """The channel multiplier of a named width ("lite", "full") or a positive number."""
+    if isinstance(width, str):
+        if width in WIDTHS:
+            return WIDTHS[width]
+        try:
+            width = float(width)
+        except ValueError:
+            raise ConfigError(f"width must be one of {', '.join(WIDTHS)} or a positive number, got '{width}'") from None
+    if isinstance(width, bool) or not isinstance(width, (int, float)) or not 0 < width <= 4:
+        raise ConfigError(f"width must be one of {', '.join(WIDTHS)} or a number in (0, 4], got {width!r}")
+    return float(width)
+
+
+_TYPES = {"str": str, "bool": bool, "int": int, "float": (int, float)}
+
+
+def _check_type(key: str, value: Any, annotation: str) -> None:
+    if annotation == "str | float":
+        ok = isinstance(value, (str, int, float)) and not isinstance(value, bool)
+    else:
+        expected = _TYPES[annotation]
+        ok = isinstance(value, expected) and (annotation == "bool" or not isinstance(value, bool))
+    if not ok:
+        raise ConfigError(f"option {key} must be {annotation}, got {value!r}")

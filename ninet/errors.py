@@ -1,0 +1,35 @@
+"""The project's exception types.
+
+The library raises these and never exits; the CLI maps each to one line on stderr and
+exit code 2 (``ninet_cli.main``).
+"""
+
+from __future__ import annotations
+
+
+class NinetError(Exception):
+    """Base class of every error ninet raises for bad input or configuration."""
+
+
+class UnknownVariantError(NinetError, KeyError):
+    """A variant name that is not in the registry."""
+
+    def __init__(self, name: str, known: list[str]):
+        self.name = name
+        self.known = known
+        super().__init__(f"unknown variant '{name}'; known variants: {', '.join(known)}")
+
+    def __str__(self) -> str:  # KeyError would add quotes
+        return self.args[0]
+
+
+class ConfigError(NinetError, ValueError):
+    """An invalid model option, override or variant file."""
+
+
+class ShapeError(NinetError, ValueError):
+    """A tensor whose shape does not match what a public function documents."""
+
+
+class CheckpointError(NinetError):
+    """A checkpoint that cannot be read, or does not fit the model it is loaded into."""

@@ -1,0 +1,56 @@
+"""k×k dynamic local-affinity filtering (Eq. 8, §9b): per-pixel, content-predicted smoothing kernels."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from ninet.models.blocks import ResBlock
+from ninet.shapes import check_shapes
+
+#: logit given to the kernel centre at initialisation (softmax → ≈0.87 on the centre for k = 3)
+CENTRE_LOGIT = 4.0
+
+
+def dynamic_filter(x: torch.Tensor, affinity: torch.Tensor, kernel: int) -> torch.Tensor:
+    """X̃_ij = Σ_{a,b} X_{i+a, j+b} · A_ij(a, b) (Eq. 8), zeros outside the image.
+
+    Loops over the k² shifts instead of building a k²-times unfold buffer.
+
+    Args:
+        x: (B, C, H, W) features.
+        affinity: (B, k², H, W) kernel weights, row-major over (a, b) ∈ [−k//2, k//2]².
+
+    Returns:
+        (B, C, H, W).
+    """
+    dims = check_shapes(x=(x, "B C H W"), affinity=(affinity, f"B {kernel * kernel} H W"))
+    h, w, r = dims["H"], dims["W"], kernel // 2
+    padded = nn.functional.pad(x, (r, r, r, r))
+    out = torch.zeros_like(x)
+    for index in range(kernel * kernel):
+        a, b = divmod(index, kernel)
+        out = out + padded[:, :, a : a + h, b : b + w] * affinity[:, index : index + 1]
+    return out
+
+
+class DynamicLocalFilter(nn.Module):
+    """A residual block on Q predicts k² logits per pixel; softmax; filter X̂ with them (Eq. 8).
+
+    Starts centre-heavy: zero weights on the logit layer, bias ``CENTRE_LOGIT`` on the centre tap.
+    """
+
+    def __init__(self, query_ch: int, hidden: int, kernel: int = 3):
+        super().__init__()
+        self.kernel = kernel
+        self.block = ResBlock(query_ch, hidden)
+        self.logits = nn.Conv2d(hidden, kernel * kernel, 3, 1, 1)
+        nn.init.zeros_(self.logits.weight)
+        with torch.no_grad():
+            self.logits.bias.zero_()
+            self.logits.bias[kernel * kernel // 2] = CENTRE_LOGIT
+
+    def forward(self, query: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        """``query`` (B, query_ch, H, W), ``x`` (B, C, H, W) → (B, C, H, W)."""
+        affinity = torch.softmax(self.logits(self.block(query)), dim=1)
+        return dynamic_filter(x, affinity, self.kernel)  # Eq. 8

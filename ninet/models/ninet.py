@@ -1,0 +1,175 @@
+"""NINet: the assembled network (§4). Every Table 1 variant is this class with other config flags."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from ninet.config import NINetConfig
+from ninet.models.aggregation import AggregationUNet, DisparityHead
+from ninet.models.blocks import ResBlock, downsample_image, scaled, upsample2
+from ninet.models.confidence import ConfidenceHead
+from ninet.models.correlation import Correlation
+from ninet.models.encoder import FeatureEncoder
+from ninet.models.normal_net import NormalSubNet
+from ninet.models.output import StereoOutput
+from ninet.models.padding import InputPadder
+from ninet.models.propagation import Propagation
+from ninet.models.residual import ResidualStage
+from ninet.models.squeezed_volume import SqueezedVolume
+from ninet.models.warp import warped_error
+from ninet.shapes import check_shapes
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+class CostVolume(nn.Module):
+    """Siamese encoder → [correlation (Eq. 1), redirect features (, squeezed 3-D volume)] at 1/8 (§1–2)."""
+
+    def __init__(self, config: NINetConfig):
+        super().__init__()
+        width = config.width_multiplier
+        self.encoder = FeatureEncoder(width)
+        c1, c2, c3 = self.encoder.channels
+        levels = config.max_disp // 8
+        self.correlation = Correlation(levels)
+        self.redirect = ResBlock(c3, scaled(32, width))
+        self.squeezed = SqueezedVolume(c3, levels, width) if config.squeezed_volume else None
+        self.out_channels = levels + scaled(32, width) + (levels if self.squeezed is not None else 0)
+        self.skip_channels = (c2, c1)
+
+    def forward(self, left: torch.Tensor, right: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Normalised padded images (B, 3, H, W) → volume (B, ·, H/8, W/8) and left skips at 1/4 and 1/2."""
+        fl, fr = self.encoder(left), self.encoder(right)
+        parts = [self.correlation(fl.conv3, fr.conv3), self.redirect(fl.conv3)]  # Eq. 1
+        if self.squeezed is not None:
+            parts.append(self.squeezed(fl.conv3, fr.conv3))
+        return torch.cat(parts, 1), fl.conv2, fl.conv1
+
+
+class NINet(nn.Module):
+    """Normal Incorporated stereo network, configured by a :class:`NINetConfig`.
+
+    Use :func:`ninet.create_model` rather than building this directly.
+    """
+
+    #: the padded input must be divisible by this (the U-Net reaches 1/64)
+    multiple = 64
+
+    def __init__(self, config: NINetConfig):
+        super().__init__()
+        self.config = config
+        width = config.width_multiplier
+        self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
+
+        self.cost_volume = CostVolume(config)
+        self.aggregation = AggregationUNet(self.cost_volume.out_channels, self.cost_volume.skip_channels, width)
+        self.head = DisparityHead(self.aggregation.feature_channels[0])
+        feature_ch = dict(zip((3, 2, 1, 0), self.aggregation.feature_channels))
+
+        self.normal_volume: CostVolume | None = None
+        self.normal_net: NormalSubNet | None = None
+        if config.normal_branch:
+            if config.separate_normal_encoder:
+                self.normal_volume = CostVolume(config)
+            volume = self.normal_volume or self.cost_volume
+            self.normal_net = NormalSubNet(volume.out_channels, volume.skip_channels, width)
+            if config.freeze_normal:
+                for module in (self.normal_net, self.normal_volume):
+                    if module is not None:
+                        module.requires_grad_(False)
+
+        normal_ch = 3 if config.normal_branch else 0
+        self.confidence: nn.ModuleDict | None = None
+        self.propagation: nn.ModuleDict | None = None
+        if config.has_confidence:
+            self.confidence = nn.ModuleDict({f"s{s}": ConfidenceHead(feature_ch[s], width) for s in range(4)})
+            self.propagation = nn.ModuleDict(
+                {
+                    f"s{s}": Propagation(
+                        guidance_ch=normal_ch + 9,
+                        width=width,
+                        learn_offsets=config.propagation == "nonlocal",
+                        iterations=config.propagation_iterations,
+                        fusion=config.propagation_fusion,
+                        normalisation=config.affinity_normalisation,
+                        eps=config.affinity_eps,
+                        gamma=config.affinity_gamma,
+                    )
+                    for s in range(4)
+                }
+            )
+        query_ch = 10 + normal_ch  # [I_l, I_r, d/2^s, E_s (, n_s)]
+        self.residual = nn.ModuleDict(
+            {
+                f"s{s}": ResidualStage(
+                    query_ch, feature_ch[s], width, config.attention, config.dynamic_filtering, config.dynamic_kernel
+                )
+                for s in (2, 1, 0)
+            }
+        )
+
+    def forward(self, left: torch.Tensor, right: torch.Tensor) -> StereoOutput:
+        """Disparity, normals and confidence of a rectified pair.
+
+        Args:
+            left: (B, 3, H, W) float RGB in [0, 1], any H and W.
+            right: (B, 3, H, W) float RGB in [0, 1].
+
+        Returns:
+            :class:`StereoOutput` at the input's size; disparity in full-resolution pixels.
+        """
+        dims = check_shapes(left=(left, "B 3 H W"), right=(right, "B 3 H W"))
+        padder = InputPadder(dims["H"], dims["W"], self.multiple)
+        left_n, right_n = padder.pad((left - self.mean) / self.std, (right - self.mean) / self.std)
+        disparities, normals, confidences = self.forward_padded(left_n, right_n)
+        crop = lambda maps: [padder.unpad(m, s) for s, m in enumerate(maps)] if maps else None  # noqa: E731
+        disparities, normals, confidences = crop(disparities), crop(normals), crop(confidences)
+        return StereoOutput(
+            disparity=disparities[0],
+            disparities=disparities,
+            normals=normals[0] if normals else None,
+            normal_pyramid=normals,
+            confidence=confidences[0] if confidences else None,
+            confidence_pyramid=confidences,
+        )
+
+    def forward_padded(
+        self, left: torch.Tensor, right: torch.Tensor
+    ) -> tuple[list[torch.Tensor], list[torch.Tensor] | None, list[torch.Tensor] | None]:
+        """The per-scale pipeline of §4 on normalised images padded to ``multiple``.
+
+        Returns ``[d_0 … d_3]``, ``[n_0 … n_3]`` or None, ``[c_0 … c_3]`` or None.
+        """
+        left_pyr = [downsample_image(left, s) for s in range(4)]
+        right_pyr = [downsample_image(right, s) for s in range(4)]
+        volume, skip2, skip1 = self.cost_volume(left, right)
+        features = dict(zip((3, 2, 1, 0), self.aggregation(volume, skip2, skip1, left)))
+
+        normals = None
+        if self.normal_net is not None:
+            normal_volume = self.normal_volume(left, right) if self.normal_volume is not None else (volume, skip2, skip1)
+            normals = self.normal_net(*normal_volume, left_pyr, right_pyr)
+
+        disparity: dict[int, torch.Tensor] = {}
+        confidence: dict[int, torch.Tensor] = {}
+        for s in (3, 2, 1, 0):
+            d = self.head(features[3]) if s == 3 else upsample2(disparity[s + 1])
+            il, ir = left_pyr[s], right_pyr[s]
+            normal = [normals[s]] if normals is not None else []
+            if self.propagation is not None:
+                error = warped_error(il, ir, d, s)
+                confidence[s] = self.confidence[f"s{s}"](d, error, features[s], s)
+                d = self.propagation[f"s{s}"](d, confidence[s], torch.cat([*normal, il, ir, error], 1))  # Eq. 4–6
+            if s <= 2:
+                error = warped_error(il, ir, d, s)
+                query = torch.cat([il, ir, d / 2**s, error, *normal], 1)
+                d = torch.relu(d + 2**s * self.residual[f"s{s}"](query, features[s]))
+            disparity[s] = d
+        return (
+            [disparity[s] for s in range(4)],
+            normals,
+            [confidence[s] for s in range(4)] if confidence else None,
+        )

@@ -1,0 +1,28 @@
+"""The one output type every NINet variant returns, in training and in inference."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+
+@dataclass
+class StereoOutput:
+    """What ``model(left, right)`` returns.
+
+    Attributes:
+        disparity: (B, 1, H, W) full-resolution disparity, pixels, at the input's size.
+        disparities: ``[d_0, d_1, d_2, d_3]``, d_s (B, 1, ⌈H/2^s⌉, ⌈W/2^s⌉), all in full-resolution pixels.
+        normals: (B, 3, H, W) unit disparity-space normals, or None without the normal branch.
+        normal_pyramid: ``[n_0 … n_3]`` or None.
+        confidence: (B, 1, H, W) in (0, 1), or None without propagation.
+        confidence_pyramid: ``[c_0 … c_3]`` or None.
+    """
+
+    disparity: torch.Tensor
+    disparities: list[torch.Tensor]
+    normals: torch.Tensor | None = None
+    normal_pyramid: list[torch.Tensor] | None = None
+    confidence: torch.Tensor | None = None
+    confidence_pyramid: list[torch.Tensor] | None = None

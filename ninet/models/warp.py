@@ -1,0 +1,50 @@
+"""Image warping by disparity and the signed warped error E_s (§0)."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from ninet.shapes import check_shapes
+
+
+def pixel_grid(height: int, width: int, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Pixel coordinates ``(ys, xs)``, each (1, H, W), dtype and device of ``like``."""
+    ys = torch.arange(height, dtype=like.dtype, device=like.device).view(1, height, 1).expand(1, height, width)
+    xs = torch.arange(width, dtype=like.dtype, device=like.device).view(1, 1, width).expand(1, height, width)
+    return ys, xs
+
+
+def normalise_grid(ys: torch.Tensor, xs: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    """Pixel coordinates → ``grid_sample``'s [−1, 1] (align_corners=True, the one convention used throughout)."""
+    gx = xs * (2.0 / max(width - 1, 1)) - 1.0
+    gy = ys * (2.0 / max(height - 1, 1)) - 1.0
+    return torch.stack((gx, gy), dim=-1)
+
+
+def warp_right_to_left(right: torch.Tensor, disparity: torch.Tensor) -> torch.Tensor:
+    """Sample ``right`` at (x − d, y): bilinear, border padding.
+
+    Args:
+        right: (B, C, H, W) image or features.
+        disparity: (B, 1, H, W) disparity in the pixels of this resolution.
+
+    Returns:
+        (B, C, H, W) right image warped into the left view.
+    """
+    dims = check_shapes(right=(right, "B C H W"), disparity=(disparity, "B 1 H W"))
+    h, w = dims["H"], dims["W"]
+    ys, xs = pixel_grid(h, w, disparity)
+    grid = normalise_grid(ys.expand_as(disparity[:, 0]), xs - disparity[:, 0], h, w)
+    return nn.functional.grid_sample(right, grid.to(right.dtype), mode="bilinear", padding_mode="border", align_corners=True)
+
+
+def warped_error(left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor, scale: int) -> torch.Tensor:
+    """E_s = warp(right, d / 2^s) − left, signed, 3 channels (§0).
+
+    Args:
+        left, right: (B, 3, H_s, W_s) images at scale s.
+        disparity: (B, 1, H_s, W_s) in full-resolution pixels.
+        scale: s, the image is 1/2^s of full resolution.
+    """
+    return warp_right_to_left(right, disparity / 2**scale) - left

@@ -1,0 +1,16 @@
+"""Shared CLI pieces: the consoles and option types."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from rich.console import Console
+
+console = Console()
+err_console = Console(stderr=True, soft_wrap=True)
+
+
+def print_json(obj: Any) -> None:
+    """Plain JSON on stdout (no rich markup), for scripts."""
+    print(json.dumps(obj, indent=2, default=str))

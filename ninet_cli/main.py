@@ -1,0 +1,52 @@
+"""The ``ninet`` entry point: builds the Typer app and maps the library's errors to one line + exit 2."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import click
+import typer
+
+from ninet.errors import NinetError
+from ninet_cli import info, variants
+from ninet_cli._util import err_console
+
+app = typer.Typer(
+    name="ninet",
+    help="NINet stereo depth: train, infer, evaluate and build point clouds, on CPU or GPU.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+app.command("variants")(variants.variants_command)
+app.command("info")(info.info_command)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI on ``argv``; return the exit code. Bad input → one line on stderr, exit 2."""
+    try:
+        result = app(args=argv, prog_name="ninet", standalone_mode=False)
+        return result if isinstance(result, int) else 0
+    except NinetError as exc:
+        if os.environ.get("NINET_DEBUG") == "1":
+            raise
+        err_console.print(f"[bold red]error:[/] {exc}", markup=True, highlight=False)
+        return 2
+    except click.exceptions.Exit as exc:
+        return exc.exit_code
+    except click.ClickException as exc:
+        exc.show()
+        return exc.exit_code
+    except click.exceptions.Abort:
+        err_console.print("aborted")
+        return 130
+
+
+def run() -> None:
+    """Console-script entry point."""
+    sys.exit(main())
+
+
+if __name__ == "__main__":
+    run()
