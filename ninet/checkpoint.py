@@ -140,13 +140,26 @@ def load_weights(model: torch.nn.Module, path: str | Path, device: str | torch.d
     mismatched = sorted(k for k in set(expected) & set(tensors) if expected[k].shape != tensors[k].shape)
     if missing or unexpected or mismatched:
         variant = getattr(getattr(model, "config", None), "name", type(model).__name__)
-        parts = []
-        for label, keys in (("missing", missing), ("unexpected", unexpected), ("shape-mismatched", mismatched)):
-            if keys:
-                shown = ", ".join(keys[:5]) + (f" (+{len(keys) - 5} more)" if len(keys) > 5 else "")
-                parts.append(f"{len(keys)} {label} keys: {shown}")
+        parts = [f"{len(keys)} {label} keys ({_by_module(keys)})" for label, keys in (("missing", missing), ("unexpected", unexpected)) if keys]
+        if mismatched:
+            first = mismatched[0]
+            parts.append(
+                f"{len(mismatched)} shape-mismatched keys ({_by_module(mismatched)}; e.g. {first}:"
+                f" checkpoint {tuple(tensors[first].shape)} vs model {tuple(expected[first].shape)})"
+            )
         raise CheckpointError(f"{path}: weights do not fit variant '{variant}': " + "; ".join(parts))
     model.load_state_dict(tensors, strict=True)
+
+
+def _by_module(keys: list[str], depth: int = 1, shown: int = 6) -> str:
+    """``['a.b', 'a.c', 'e']`` → ``'a.* ×2, e ×1'``: which modules a key list touches."""
+    groups: dict[str, int] = {}
+    for key in keys:
+        parts = key.split(".")
+        prefix = ".".join(parts[:depth]) + (".*" if len(parts) > depth else "")
+        groups[prefix] = groups.get(prefix, 0) + 1
+    items = [f"{prefix} ×{count}" for prefix, count in groups.items()]
+    return ", ".join(items[:shown]) + (f", +{len(items) - shown} more" if len(items) > shown else "")
 
 
 def load_checkpoint(path: str | Path, device: str | torch.device = "cpu", **overrides: Any):

@@ -1,0 +1,45 @@
+import pytest
+import torch
+
+from ninet.errors import ShapeError
+from ninet.models.correlation import correlation_1d
+
+
+def naive_correlation(left, right, levels):
+    b, c, h, w = left.shape
+    out = torch.zeros(b, levels, h, w, dtype=left.dtype)
+    for d in range(levels):
+        for y in range(h):
+            for x in range(w):
+                if x >= d:
+                    out[:, d, y, x] = (left[:, :, y, x] * right[:, :, y, x - d]).mean(1)
+    return out
+
+
+@pytest.mark.parametrize("levels", [1, 3, 8, 11])
+def test_correlation_equals_loop(levels):
+    left, right = torch.randn(2, 5, 4, 8, dtype=torch.float64), torch.randn(2, 5, 4, 8, dtype=torch.float64)
+    got = correlation_1d(left, right, levels)
+    assert got.shape == (2, levels, 4, 8)
+    torch.testing.assert_close(got, naive_correlation(left, right, levels))
+
+
+def test_zero_where_x_less_than_d():
+    left, right = torch.rand(1, 3, 4, 8) + 1, torch.rand(1, 3, 4, 8) + 1
+    got = correlation_1d(left, right, 6)
+    for d in range(6):
+        assert torch.all(got[:, d, :, :d] == 0)
+        assert torch.all(got[:, d, :, d:] > 0)
+
+
+def test_peak_at_true_shift():
+    right = torch.nn.functional.normalize(torch.randn(1, 16, 4, 32), dim=1)  # unit vectors: a·a > a·b
+    left = torch.zeros_like(right)
+    left[..., 5:] = right[..., :-5]  # left(x) = right(x − 5): disparity 5
+    volume = correlation_1d(left, right, 10)
+    assert torch.all(volume[0, :, :, 10:].argmax(0) == 5)
+
+
+def test_shape_mismatch_is_named():
+    with pytest.raises(ShapeError, match="right"):
+        correlation_1d(torch.rand(1, 3, 4, 8), torch.rand(1, 3, 4, 9), 4)

@@ -1,0 +1,125 @@
+import json
+
+import pytest
+import torch
+
+import ninet
+from ninet.checkpoint import load_weights, read_tensors
+from ninet.errors import CheckpointError
+from ninet.training_state import load_training_state, save_training_state
+
+
+@pytest.fixture
+def saved(tmp_path):
+    model = ninet.create_model("arl-ndp", max_disp=64, propagation_iterations=2)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(torch.randn_like(p) * 0.01)
+    path = ninet.save_checkpoint(tmp_path / "model.safetensors", model, metrics={"epe": 1.25}, steps=10)
+    return model, path
+
+
+def test_round_trip_is_bit_exact(saved):
+    model, path = saved
+    loaded, meta = ninet.load_checkpoint(path)
+    assert meta["variant"] == "arl-ndp" and meta["config"]["propagation_iterations"] == 2
+    assert meta["metrics"] == {"epe": 1.25} and meta["steps"] == 10
+    assert meta["versions"]["torch"] == torch.__version__ and meta["versions"]["ninet"] == ninet.__version__
+    assert loaded.config == model.config
+    original = model.state_dict()
+    for key, value in loaded.state_dict().items():
+        assert value.dtype == original[key].dtype and torch.equal(value, original[key]), key
+    model.eval()
+    pair = torch.rand(1, 3, 64, 64), torch.rand(1, 3, 64, 64)
+    with torch.no_grad():
+        assert torch.equal(model(*pair).disparity, loaded(*pair).disparity)
+
+
+def test_metadata_is_plain_json_in_the_header(saved):
+    _, path = saved
+    header_len = int.from_bytes(path.read_bytes()[:8], "little")
+    header = json.loads(path.read_bytes()[8 : 8 + header_len])
+    meta = json.loads(header["__metadata__"]["ninet"])
+    assert meta["config"]["name"] == "arl-ndp"
+
+
+def test_wrong_variant_names_the_keys(saved):
+    _, path = saved
+    other = ninet.create_model("baseline", max_disp=64)
+    with pytest.raises(CheckpointError) as info:
+        load_weights(other, path)
+    message = str(info.value)
+    assert "variant 'baseline'" in message and "unexpected keys" in message
+    assert "normal_net.* ×" in message and "confidence.* ×" in message and "propagation.* ×" in message
+
+
+def test_wrong_width_names_shape_mismatch(saved):
+    _, path = saved
+    other = ninet.create_model("arl-ndp", max_disp=64, width=0.5)
+    with pytest.raises(CheckpointError, match=r"497 shape-mismatched keys \(.*cost_volume\.\* ×47.*checkpoint \(64,\) vs model \(128,\)"):
+        load_weights(other, path)
+
+
+@pytest.mark.parametrize(
+    "content, problem",
+    [
+        (b"", "too short"),
+        (b"version https://git-lfs.github.com/spec/v1\noid sha256:abc\nsize 123\n", "Git LFS pointer"),
+        (b"<html><body>404 Not Found</body></html>", "not a valid safetensors"),
+        (b"\xff" * 64, "not a valid safetensors"),
+    ],
+)
+def test_bad_files_raise_checkpoint_error(tmp_path, content, problem):
+    path = tmp_path / "bad.safetensors"
+    path.write_bytes(content)
+    with pytest.raises(CheckpointError, match=problem) as info:
+        ninet.load_checkpoint(path)
+    assert str(path) in str(info.value)
+
+
+def test_truncated_checkpoint(saved, tmp_path):
+    _, path = saved
+    cut = tmp_path / "cut.safetensors"
+    cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    with pytest.raises(CheckpointError, match="cut.safetensors"):
+        read_tensors(cut)
+
+
+def test_safetensors_without_ninet_metadata(tmp_path):
+    from safetensors.torch import save_file
+
+    path = tmp_path / "plain.safetensors"
+    save_file({"a": torch.zeros(2)}, str(path))
+    with pytest.raises(CheckpointError, match="without ninet metadata"):
+        ninet.read_metadata(path)
+
+
+def test_missing_and_directory(tmp_path):
+    with pytest.raises(CheckpointError, match="no such file"):
+        ninet.read_metadata(tmp_path / "none.safetensors")
+    with pytest.raises(CheckpointError, match="not a file"):
+        ninet.read_metadata(tmp_path)
+
+
+def test_save_leaves_no_temp_files_and_replaces_atomically(saved):
+    model, path = saved
+    ninet.save_checkpoint(path, model)
+    assert [p.name for p in path.parent.iterdir()] == ["model.safetensors"]
+
+
+def test_training_state_round_trip(tmp_path):
+    model = torch.nn.Linear(3, 2)
+    optimizer = torch.optim.Adam(model.parameters(), lr=1e-3)
+    model(torch.randn(4, 3)).sum().backward()
+    optimizer.step()
+    state = {"optimizer": optimizer.state_dict(), "step": 7, "rng": torch.get_rng_state(), "tuple": (1, "a", None)}
+    path = save_training_state(tmp_path / "train.safetensors", state)
+    back = load_training_state(path)
+    assert back["step"] == 7 and back["tuple"] == (1, "a", None) and torch.equal(back["rng"], state["rng"])
+    fresh = torch.optim.Adam(torch.nn.Linear(3, 2).parameters(), lr=1.0)
+    fresh.load_state_dict(back["optimizer"])
+    assert fresh.param_groups[0]["lr"] == 1e-3
+    for key in ("exp_avg", "exp_avg_sq", "step"):
+        assert torch.equal(fresh.state_dict()["state"][0][key], optimizer.state_dict()["state"][0][key])
+    with pytest.raises(CheckpointError, match="not a ninet training-state"):
+        load_training_state(ninet.save_checkpoint(tmp_path / "m.safetensors", ninet.create_model("baseline")))
