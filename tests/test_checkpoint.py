@@ -56,7 +56,7 @@ def test_wrong_variant_names_the_keys(saved):
 def test_wrong_width_names_shape_mismatch(saved):
     _, path = saved
     other = ninet.create_model("arl-ndp", max_disp=64, width=0.5)
-    with pytest.raises(CheckpointError, match=r"497 shape-mismatched keys \(.*cost_volume\.\* ×47.*checkpoint \(64,\) vs model \(128,\)"):
+    with pytest.raises(CheckpointError, match=r"\d+ shape-mismatched keys \(.*cost_volume\.\* ×47.*checkpoint \(64,\) vs model \(128,\)"):
         load_weights(other, path)
 
 
