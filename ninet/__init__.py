@@ -8,7 +8,7 @@
 
 from ninet.checkpoint import load_checkpoint, read_metadata, save_checkpoint
 from ninet.config import WIDTHS, NINetConfig
-from ninet.errors import CheckpointError, ConfigError, NinetError, ShapeError, UnknownVariantError
+from ninet.errors import CheckpointError, ConfigError, DataError, NinetError, ShapeError, UnknownVariantError
 from ninet.registry import DEFAULT_VARIANT, create_model, get_config, list_variants
 
 __version__ = "0.1.0"
@@ -18,6 +18,7 @@ __all__ = [
     "WIDTHS",
     "CheckpointError",
     "ConfigError",
+    "DataError",
     "NINetConfig",
     "NinetError",
     "ShapeError",

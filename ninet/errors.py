@@ -33,3 +33,7 @@ class ShapeError(NinetError, ValueError):
 
 class CheckpointError(NinetError):
     """A checkpoint that cannot be read, or does not fit the model it is loaded into."""
+
+
+class DataError(NinetError):
+    """A dataset file or folder that cannot be read: the message names the file and the problem."""
