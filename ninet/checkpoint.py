@@ -94,15 +94,25 @@ def _check_file(path: Path) -> None:
         raise CheckpointError(f"{path}: too short to be a safetensors file ({len(head)} bytes)")
 
 
-def read_metadata(path: str | Path) -> dict[str, Any]:
-    """The checkpoint's JSON metadata, without loading the weights."""
+def open_safetensors(
+    path: str | Path, with_tensors: bool = True, device: str | torch.device = "cpu"
+) -> tuple[dict[str, str], dict[str, torch.Tensor]]:
+    """``(header metadata, tensors)`` of a safetensors file; any defect → CheckpointError naming the file."""
     path = Path(path)
     _check_file(path)
     try:
-        with safe_open(str(path), framework="pt") as handle:
+        with safe_open(str(path), framework="pt", device=str(device)) as handle:
             header = handle.metadata() or {}
-    except (SafetensorError, OSError, ValueError) as exc:
+            tensors = {key: handle.get_tensor(key) for key in handle.keys()} if with_tensors else {}
+    except (SafetensorError, OSError, ValueError, RuntimeError) as exc:
         raise CheckpointError(f"{path}: not a valid safetensors file ({exc})") from None
+    return header, tensors
+
+
+def read_metadata(path: str | Path) -> dict[str, Any]:
+    """The checkpoint's JSON metadata, without loading the weights."""
+    path = Path(path)
+    header, _ = open_safetensors(path, with_tensors=False)
     if METADATA_KEY not in header:
         raise CheckpointError(f"{path}: a safetensors file without ninet metadata (not a ninet checkpoint)")
     try:
@@ -118,13 +128,7 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
 
 def read_tensors(path: str | Path, device: str | torch.device = "cpu") -> dict[str, torch.Tensor]:
     """All tensors of a safetensors file."""
-    path = Path(path)
-    _check_file(path)
-    try:
-        with safe_open(str(path), framework="pt", device=str(device)) as handle:
-            return {key: handle.get_tensor(key) for key in handle.keys()}
-    except (SafetensorError, OSError, ValueError, RuntimeError) as exc:
-        raise CheckpointError(f"{path}: cannot read tensors ({exc})") from None
+    return open_safetensors(path, device=device)[1]
 
 
 def load_weights(model: torch.nn.Module, path: str | Path, device: str | torch.device = "cpu") -> None:

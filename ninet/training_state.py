@@ -11,10 +11,9 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from safetensors import SafetensorError, safe_open
 from safetensors.torch import save_file
 
-from ninet.checkpoint import _check_file, atomic_write
+from ninet.checkpoint import atomic_write, open_safetensors
 from ninet.errors import CheckpointError
 
 STATE_KEY = "ninet_training_state"
@@ -66,13 +65,7 @@ def save_training_state(path: str | Path, state: dict[str, Any]) -> Path:
 def load_training_state(path: str | Path) -> dict[str, Any]:
     """Read back what :func:`save_training_state` wrote, tensors on the CPU."""
     path = Path(path)
-    _check_file(path)
-    try:
-        with safe_open(str(path), framework="pt") as handle:
-            header = handle.metadata() or {}
-            tensors = {key: handle.get_tensor(key) for key in handle.keys()}
-    except (SafetensorError, OSError, ValueError, RuntimeError) as exc:
-        raise CheckpointError(f"{path}: not a valid training-state file ({exc})") from None
+    header, tensors = open_safetensors(path)
     if STATE_KEY not in header:
         raise CheckpointError(f"{path}: not a ninet training-state file")
     try:
