@@ -7,7 +7,7 @@ from typing import Any
 
 from rich.console import Console
 
-console = Console()
+console = Console(soft_wrap=True)  # paths and specs stay on one line, copyable
 err_console = Console(stderr=True, soft_wrap=True)
 
 

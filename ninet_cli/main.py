@@ -9,7 +9,7 @@ import click
 import typer
 
 from ninet.errors import NinetError
-from ninet_cli import info, variants
+from ninet_cli import data, info, pseudo_normals, synth, variants
 from ninet_cli._util import err_console
 
 app = typer.Typer(
@@ -21,6 +21,9 @@ app = typer.Typer(
 )
 app.command("variants")(variants.variants_command)
 app.command("info")(info.info_command)
+app.add_typer(data.app, name="data")
+app.command("synth")(synth.synth_command)
+app.command("pseudo-normals")(pseudo_normals.pseudo_normals_command)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -24,6 +24,8 @@ def test_wheel_in_fresh_venv_finds_variants(tmp_path):
 
     names = zipfile.ZipFile(wheel).namelist()
     assert {f"ninet/variants/{v}.toml" for v in VARIANTS} <= set(names)
+    sources = {str(p.relative_to(ROOT)) for package in ("ninet", "ninet_cli") for p in (ROOT / package).rglob("*.py")}
+    assert sources <= set(names), f"modules missing from the wheel: {sorted(sources - set(names))}"
 
     env_dir = tmp_path / "venv"
     venv.create(env_dir, with_pip=True)

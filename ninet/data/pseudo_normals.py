@@ -1,0 +1,138 @@
+"""KITTI pseudo normals (spec §5, paper §4.2): dense teacher disparity fused with sparse ground truth.
+
+N_pseudo: normals of a dense teacher disparity (SGBM with holes filled, or a ninet checkpoint).
+N_sparse: normals of the sparse ground truth where all 8 neighbours have ground truth (mask M).
+N_gt = N_pseudo · (1 − M) + N_sparse · M; E_index = pixels where |pseudo − GT| > 1 px.
+Loss weights: 1.5 on M, 1.0 off M on E_index, 0.5 elsewhere.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from ninet.errors import DataError
+
+WEIGHT_SPARSE, WEIGHT_ERROR, WEIGHT_REST = 1.5, 1.0, 0.5
+CACHE_VERSION = 1
+
+
+def fuse_pseudo_normals(pseudo: np.ndarray, sparse: np.ndarray, sparse_valid: np.ndarray, threshold: float = 1.0) -> dict[str, np.ndarray]:
+    """Fuse a dense teacher disparity with sparse ground truth into normal ground truth and weights.
+
+    Args:
+        pseudo: (H, W) float32 dense teacher disparity, pixels.
+        sparse: (H, W) float32 ground-truth disparity, 0 where unknown.
+        sparse_valid: (H, W) bool.
+        threshold: |pseudo − GT| above which a pixel joins E_index (px).
+
+    Returns:
+        ``normals`` (H, W, 3) float32 unit, ``normal_valid`` (H, W) bool, ``normal_weight`` (H, W) float32,
+        ``sparse_mask`` M and ``error_index`` E_index (H, W) bool.
+    """
+    from ninet.data.normals import normals_from_disparity_np
+
+    n_pseudo, pseudo_ok = normals_from_disparity_np(pseudo.astype(np.float32), np.isfinite(pseudo) & (pseudo > 0))
+    n_sparse, sparse_mask = normals_from_disparity_np(sparse.astype(np.float32), sparse_valid)
+    normals = np.where(sparse_mask[..., None], n_sparse, n_pseudo)
+    error_index = sparse_valid & (np.abs(pseudo - sparse) > threshold)
+    weight = np.where(sparse_mask, WEIGHT_SPARSE, np.where(error_index, WEIGHT_ERROR, WEIGHT_REST)).astype(np.float32)
+    valid = sparse_mask | pseudo_ok
+    return {
+        "normals": normals.astype(np.float32),
+        "normal_valid": valid,
+        "normal_weight": np.where(valid, weight, 0).astype(np.float32),
+        "sparse_mask": sparse_mask,
+        "error_index": error_index,
+    }
+
+
+def sgbm_teacher(max_disp: int = 192) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """Dense teacher: OpenCV SGBM, holes filled row-wise, 5×5 median."""
+    import cv2
+
+    from ninet.classical import fill_holes, sgbm_disparity
+
+    def teach(left: np.ndarray, right: np.ndarray) -> np.ndarray:
+        disparity, valid = sgbm_disparity(left, right, max_disp)
+        return cv2.medianBlur(fill_holes(disparity, valid), 5)
+
+    return teach
+
+
+def checkpoint_teacher(path: str | Path, device: str = "cpu") -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """Dense teacher: a ninet checkpoint's full-resolution disparity."""
+    import torch
+
+    from ninet.checkpoint import load_checkpoint
+
+    model, _ = load_checkpoint(path, device)
+
+    def teach(left: np.ndarray, right: np.ndarray) -> np.ndarray:
+        to_tensor = lambda a: torch.from_numpy(a).permute(2, 0, 1)[None].float().div(255).to(device)  # noqa: E731
+        with torch.inference_mode():
+            return model(to_tensor(left), to_tensor(right)).disparity[0, 0].float().cpu().numpy()
+
+    return teach
+
+
+def write_pseudo_normals(path: Path, fused: dict[str, np.ndarray], teacher: str) -> None:
+    """Cache one frame's fused normals (float16) and weights as a compressed .npz, atomically."""
+    import os
+    import tempfile
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(suffix=".npz", dir=path.parent)
+    os.close(fd)
+    try:
+        np.savez_compressed(
+            tmp,
+            normals=fused["normals"].astype(np.float16),
+            normal_weight=fused["normal_weight"].astype(np.float16),
+            teacher=np.array(teacher),
+            version=np.array(CACHE_VERSION),
+        )
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def read_pseudo_normals(path: Path, size: tuple[int, int]) -> dict[str, Any]:
+    """Read a cached frame: ``normals`` (H, W, 3), ``normal_valid`` (H, W), ``normal_weight`` (H, W)."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            normals = data["normals"].astype(np.float32)
+            weight = data["normal_weight"].astype(np.float32)
+    except (OSError, ValueError, KeyError) as exc:
+        raise DataError(f"{path}: unreadable pseudo-normal cache ({exc}); recompute with ninet pseudo-normals") from None
+    if normals.shape != (*size, 3) or weight.shape != size:
+        raise DataError(f"{path}: pseudo normals are {normals.shape[:2]}, the images {size}; recompute with ninet pseudo-normals")
+    return {"normals": normals, "normal_valid": weight > 0, "normal_weight": weight}
+
+
+def compute_pseudo_normals(dataset, out_dir: Path, teacher: str = "sgbm", progress: Callable[[], None] | None = None) -> list[Path]:
+    """Compute and cache pseudo normals for every KITTI frame with ground truth in ``dataset``.
+
+    Files go to ``out_dir/<year>/<frame>.npz`` — the layout the KITTI datasets read through
+    ``@normals=out_dir`` (or by default from ``ROOT/pseudo_normals``).
+    """
+    from ninet import io
+    from ninet.data.base import read_gt_disparity
+
+    teach = sgbm_teacher() if teacher == "sgbm" else checkpoint_teacher(teacher)
+    written = []
+    for record in dataset.records:
+        if record.disparity is None:
+            continue
+        left, right = io.read_image(record.left), io.read_image(record.right)
+        sparse, valid = read_gt_disparity(record)
+        fused = fuse_pseudo_normals(teach(left, right), sparse, valid)
+        path = out_dir / record.extra["year"] / f"{record.left.stem}.npz"
+        write_pseudo_normals(path, fused, teacher if teacher == "sgbm" else f"checkpoint:{teacher}")
+        written.append(path)
+        if progress:
+            progress()
+    return written

@@ -1,0 +1,119 @@
+"""Shared plumbing of the readers: a file's bytes or one ``DataError`` line, and what those bytes look like.
+
+Every reader in :mod:`ninet.io` goes through :func:`read_bytes` (missing file, directory, empty
+file, unreadable file) and, when the content is not what it expected, says what it found with
+:func:`describe_start` (an HTML error page, a Git LFS pointer, a PNG where a PFM was expected, …).
+Writers go through :func:`write_bytes` (parent folders created, ``OSError`` → ``DataError``).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ninet.errors import DataError
+
+LFS_POINTER = b"version https://git-lfs"
+
+#: leading bytes → what a file starting with them is
+_SIGNATURES: list[tuple[bytes, str]] = [
+    (b"\x89PNG\r\n\x1a\n", "a PNG image"),
+    (b"\xff\xd8\xff", "a JPEG image"),
+    (b"\x93NUMPY", "a NumPy .npy array"),
+    (b"PK\x03\x04", "a zip archive (.npz?)"),
+    (b"\x1f\x8b", "a gzip-compressed file"),
+    (b"II*\x00", "a TIFF image"),
+    (b"MM\x00*", "a TIFF image"),
+    (b"P5", "a PGM image"),
+    (b"P6", "a PPM image"),
+    (b"PF", "a colour PFM"),
+    (b"Pf", "a greyscale PFM"),
+]
+
+
+def read_bytes(path: str | os.PathLike, what: str) -> tuple[Path, bytes]:
+    """Return ``(Path(path), content)``, or raise one ``DataError`` line starting with the path.
+
+    Args:
+        path: the file to read.
+        what: the expected format, for the messages (e.g. ``"PFM"``).
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise DataError(f"{path}: is a directory, expected a {what} file")
+    if not path.exists():
+        raise DataError(f"{path}: no such file (expected a {what} file)")
+    try:
+        data = path.read_bytes()
+    except OSError as error:
+        raise DataError(f"{path}: cannot read: {error.strerror or error}") from error
+    if not data:
+        raise DataError(f"{path}: empty file (0 bytes), expected a {what} file")
+    return path, data
+
+
+def describe_start(data: bytes) -> str:
+    """Say in a few words what ``data`` looks like, e.g. ``"a Git LFS pointer, not the data (run 'git lfs pull')"``."""
+    if not data:
+        return "an empty file"
+    if data.startswith(LFS_POINTER):
+        return "a Git LFS pointer, not the data (run 'git lfs pull')"
+    stripped = data[:512].lstrip(b"\xef\xbb\xbf \t\r\n")
+    if stripped.startswith(b"<"):
+        lowered = stripped[:200].lower()
+        kind = "an HTML page" if b"html" in lowered or lowered.startswith(b"<!doctype") else "an XML/HTML document"
+        return f"{kind} (a failed download?), starting {preview(stripped)}"
+    for signature, name in _SIGNATURES:
+        if data.startswith(signature):
+            return name
+    return f"starts with {preview(data)}"
+
+
+def preview(data: bytes, size: int = 16) -> str:
+    head = data[:size]
+    text = head.decode("ascii", errors="replace")
+    if all(c.isprintable() or c in "\r\n\t" for c in text) and "\ufffd" not in text:
+        return repr(text) + ("…" if len(data) > size else "")
+    return f"bytes {head.hex(' ')}" + (" …" if len(data) > size else "")
+
+
+def decode_image(path: Path, data: bytes, what: str) -> np.ndarray:
+    """Decode ``data`` with ``cv2.imdecode(..., IMREAD_UNCHANGED)``: the stored bit depth and channels, BGR(A) order.
+
+    Raises:
+        DataError: the file is not an image OpenCV can decode (says what it looks like).
+    """
+    try:
+        image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    except cv2.error as error:  # OpenCV raises for some malformed headers instead of returning None
+        raise DataError(f"{path}: cannot decode as {what}: {describe_start(data)} ({len(data)} bytes)") from error
+    if image is None:
+        found = describe_start(data)
+        hint = " that is truncated or corrupt" if found.startswith(("a PNG", "a JPEG", "a PGM", "a PPM")) else ""
+        raise DataError(f"{path}: cannot decode as {what}: {found}{hint} ({len(data)} bytes)")
+    return image
+
+
+def describe_image(image: np.ndarray) -> str:
+    """``"8-bit 3-channel"``, ``"16-bit single-channel"``, … for a decoded image."""
+    depth = {np.dtype(np.uint8): "8-bit", np.dtype(np.uint16): "16-bit"}.get(image.dtype, f"{image.dtype}")
+    channels = 1 if image.ndim == 2 else image.shape[2]
+    return f"{depth} {'single' if channels == 1 else channels}-channel"
+
+
+def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path``, creating parent folders.
+
+    Raises:
+        DataError: the file cannot be written (permissions, not a folder, disk full, …).
+    """
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(data)
+    except OSError as error:
+        raise DataError(f"{path}: cannot write: {error.strerror or error}") from error
+    return path

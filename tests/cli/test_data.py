@@ -1,0 +1,85 @@
+import json
+
+import numpy as np
+import pytest
+
+from ninet_cli.main import main
+
+
+def check(capsys, spec, *extra):
+    code = main(["data", "check", spec, "--json", *extra])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    return json.loads(out)
+
+
+@pytest.mark.parametrize(
+    "folder, kind, pairs, with_disparity",
+    [
+        ("kitti2015", "kitti2015", 5, 3),
+        ("kitti2012", "kitti2012", 2, 2),
+        ("flyingthings3d", "sceneflow", 2, 2),
+        ("middlebury2001_2003", "middlebury", 12, 12),
+        ("sceneflow_flat", "folder", 1, 1),
+    ],
+)
+def test_every_fixture_folder_is_recognised(capsys, fixtures, folder, kind, pairs, with_disparity):
+    report = check(capsys, f"{kind}:{fixtures / folder}")
+    assert (report["pairs"], report["with_disparity"]) == (pairs, with_disparity)
+
+
+def test_kitti_report_names_frames_without_ground_truth(capsys, fixtures):
+    report = check(capsys, f"kitti2015:{fixtures / 'kitti2015'}")
+    part = report["datasets"][0]
+    assert part["splits"] == {"training": 5} and part["sizes"] == {"1242x375": 5}
+    assert sum("000002_10.png" in p for p in report["problems"]) == 1
+    assert 0.1 < part["disparity"]["density"] < 0.7 and 0 < part["disparity"]["min"] < part["disparity"]["max"] < 256
+
+
+def test_table_output(capsys, fixtures):
+    assert main(["data", "check", f"sceneflow:{fixtures / 'flyingthings3d'}"]) == 0
+    out = capsys.readouterr().out
+    assert "sceneflow" in out and "960x540" in out and "2 pairs, 2 with disparity" in out
+
+
+def test_synth_writes_what_sceneflow_reads_back(capsys, tmp_path):
+    from ninet.data.sceneflow import sceneflow
+    from ninet.data.synthetic import SynthConfig, render_scene
+
+    out = tmp_path / "synth"
+    assert main(["synth", str(out), "--count", "3", "--size", "64x96", "--seed", "11"]) == 0
+    capsys.readouterr()
+    report = check(capsys, f"sceneflow:{out}")
+    assert (report["pairs"], report["with_disparity"]) == (3, 3)
+    data = sceneflow(out, "train")
+    scene = render_scene(12, SynthConfig(height=64, width=96))
+    sample = data[1]
+    assert np.array_equal((sample.left.numpy().transpose(1, 2, 0) * 255).round().astype(np.uint8), scene["left"])
+    assert np.array_equal(sample.disparity[0].numpy(), scene["disparity"])
+    np.testing.assert_array_equal(sample.normals.numpy().transpose(1, 2, 0), scene["normals"])
+    assert sample.has_occlusion and np.array_equal(sample.occlusion[0].numpy(), scene["occlusion"])
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["data", "check", "imagenet:/x"], "unknown dataset spec"),
+        (["data", "check", "kitti2015:/no/such/folder"], "/no/such/folder: not a folder"),
+        (["synth", "/tmp/x", "--size", "big"], "size 'big'"),
+    ],
+)
+def test_bad_input_one_line_exit_2(capsys, args, fragment):
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert fragment in err and len(err.strip().splitlines()) == 1
+
+
+def test_empty_folder_is_exit_2(capsys, tmp_path):
+    assert main(["data", "check", f"folder:{tmp_path}"]) == 2
+    assert "no stereo pairs" in capsys.readouterr().err
+
+
+def test_pseudo_normals_command(capsys, fixtures, tmp_path):
+    assert main(["pseudo-normals", f"kitti2012:{fixtures / 'kitti2012'}", "-o", str(tmp_path)]) == 0
+    assert len(list((tmp_path / "kitti2012").glob("*.npz"))) == 2
+    assert f"@normals={tmp_path}" in capsys.readouterr().out

@@ -1,0 +1,44 @@
+import pytest
+
+from ninet.data.spec import StereoConcat, open_dataset, parse_spec, parse_specs
+from ninet.data.synth_dataset import VALIDATION_SEED_OFFSET, SyntheticDataset
+from ninet.errors import DataError
+
+
+def test_parse_kinds_paths_and_options():
+    spec = parse_spec("sceneflow:/data/sf@final@test")
+    assert (spec.kind, spec.paths, spec.flags, spec.split) == ("sceneflow", ("/data/sf",), ("final", "test"), "test")
+    assert parse_spec("folder:/d@left=*_L.png@right=*_R.png").options == {"left": "*_L.png", "right": "*_R.png"}
+    assert parse_spec("synth").kind == "synth" and parse_spec("synth:20").paths == ("20",)
+
+
+def test_commas_join_paths_and_specs():
+    specs = parse_specs("kitti:/a,/b,synth:100,sceneflow:/c")
+    assert [(s.kind, s.paths) for s in specs] == [("kitti", ("/a", "/b")), ("synth", ("100",)), ("sceneflow", ("/c",))]
+
+
+@pytest.mark.parametrize("text, message", [("imagenet:/x", "unknown dataset spec"), ("kitti2015", "needs a path"), ("", "empty")])
+def test_bad_specs(text, message):
+    with pytest.raises(DataError, match=message):
+        parse_specs(text)
+
+
+def test_open_synth_and_unknown_options():
+    data = open_dataset("synth:3@64x96@seed=5")
+    assert isinstance(data, SyntheticDataset) and len(data) == 3 and data.config.height == 64 and data.seed == 5
+    assert open_dataset("synth:2", split="val").seed == VALIDATION_SEED_OFFSET
+    with pytest.raises(DataError, match="unknown option"):
+        open_dataset("synth:2@colour=red")
+    with pytest.raises(DataError, match="positive scene count"):
+        open_dataset("synth:zero")
+
+
+def test_combined_datasets(fixtures):
+    data = open_dataset(f"kitti2015:{fixtures / 'kitti2015'}@training,synth:4@64x96")
+    assert isinstance(data, StereoConcat) and len(data) == 3 + 4
+    assert data.splits() == {"kitti2015/training": 3, "synth/train": 4}
+
+
+def test_kitti_needs_two_paths(fixtures):
+    with pytest.raises(DataError, match="two paths"):
+        open_dataset(f"kitti:{fixtures / 'kitti2015'}")
