@@ -21,7 +21,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("-n", "--scenes", type=int, default=30, help="scenes per setting (default 30)")
     parser.add_argument("--threads", type=int, default=2, help="OpenCV / torch threads (default 2)")
-    parser.add_argument("--photos", type=Path, default=ROOT.parent / "shared" / "data" / "textures", help="photo folder")
+    default_photos = ROOT.parent / "shared" / "data" / "textures"
+    parser.add_argument("--photos", type=Path, default=default_photos, help="photo folder")
     parser.add_argument("--height", type=int, default=320)
     parser.add_argument("--width", type=int, default=640)
     args = parser.parse_args()
@@ -39,7 +40,7 @@ def main() -> None:
     settings: list[tuple[str, list | None]] = [("procedural", None)]
     if args.photos.is_dir():
         photos = load_photos(args.photos)
-        settings.append((f"photos ({len(photos)} from {args.photos.name}/, photo_fraction {config.photo_fraction})", photos))
+        settings.append((f"photos ({len(photos)}, photo_fraction {config.photo_fraction})", photos))
     else:
         print(f"no photo folder at {args.photos}: procedural only")
 
@@ -52,7 +53,7 @@ def main() -> None:
             render_scene(seed, config, photos)
             times.append(time.perf_counter() - start)
         median = statistics.median(times)
-        print(f"{name:>12}: {1 / median:6.1f} pairs/s  (median {median * 1e3:.1f} ms, max {max(times) * 1e3:.1f} ms)")
+        print(f"{name}: {1 / median:.1f} pairs/s (median {median * 1e3:.1f} ms, max {max(times) * 1e3:.1f} ms)")
 
 
 if __name__ == "__main__":

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +21,7 @@ class SyntheticDataset(Dataset):
     Args:
         count: number of scenes.
         height, width: scene size (pixels).
-        max_disp: largest disparity the generator produces (pixels).
+        max_disp: largest disparity the generator produces (pixels); default min(192, width / 3).
         seed: seed of scene 0 (use :data:`VALIDATION_SEED_OFFSET` or ``validation=True`` for held-out sets).
         textures: a folder of photographs to texture a share of the surfaces with (None: procedural only).
         transform: augmentation applied to the arrays.
@@ -34,7 +33,7 @@ class SyntheticDataset(Dataset):
         count: int = DEFAULT_COUNT,
         height: int = 320,
         width: int = 640,
-        max_disp: int = 192,
+        max_disp: int | None = None,
         seed: int = 0,
         textures: str | Path | None = None,
         transform: Transform | None = None,
@@ -43,7 +42,7 @@ class SyntheticDataset(Dataset):
         from ninet.data.synthetic import SynthConfig
 
         self.count = count
-        self.config = replace(SynthConfig(), height=height, width=width, max_disp=max_disp)
+        self.config = SynthConfig.for_size(height, width, max_disp)
         self.seed = seed + (VALIDATION_SEED_OFFSET if validation else 0)
         self.textures = Path(textures) if textures else None
         self.transform = transform

@@ -9,7 +9,7 @@ plus ``OUT/normals/…/left/FFFF.pfm`` (3-channel unit normals) and ``OUT/occlus
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, replace
+from dataclasses import asdict
 from pathlib import Path
 from typing import Callable
 
@@ -38,7 +38,7 @@ def write_synthetic(
     from ninet.data.synthetic import SynthConfig, load_photos, render_scene
 
     out = Path(out)
-    config = replace(SynthConfig(), height=height, width=width)
+    config = SynthConfig.for_size(height, width)
     photos = load_photos(textures) if textures else None
     for i in range(count):
         scene = render_scene(seed + i, config, photos)

@@ -88,7 +88,7 @@ def fractal_noise(
     Args:
         rng: the random generator.
         height, width: output size, pixels.
-        finest: cell size of the finest octave, pixels (≥ 1.5 keeps it band-limited).
+        finest: cell size of the finest octave, pixels (≥ 2 keeps it nearly band-limited).
         octaves: number of octaves; cell sizes finest·2^k, k < octaves.
         roughness: amplitude of an octave ∝ cell^roughness (0: white-ish, 1: smooth).
 
@@ -157,7 +157,8 @@ def _blobs(rng, h, w):
 
 def _tiles(rng, h, w):
     ph, pw = int(rng.integers(8, 64)), int(rng.integers(8, 64))
-    motif = fractal_noise(rng, ph, pw, rng.uniform(1.5, 4.0), octaves=int(rng.integers(1, 4)), roughness=rng.uniform(0.2, 1.0))
+    octaves = int(rng.integers(2, 4))
+    motif = fractal_noise(rng, ph, pw, rng.uniform(2.0, 5.0), octaves=octaves, roughness=rng.uniform(0.3, 1.0))
     reps = (h // ph + 2, w // pw + 2)
     oy, ox = int(rng.integers(0, ph)), int(rng.integers(0, pw))
     return np.tile(motif, reps)[oy : oy + h, ox : ox + w]
@@ -171,7 +172,7 @@ def _gradient(rng, h, w):
 
 def _scalar_field(rng, kind, h, w):
     if kind in ("noise", "colour_noise"):  # as a scalar field, colour noise is noise
-        return fractal_noise(rng, h, w, _log_uniform(rng, 1.5, 16.0), int(rng.integers(3, 7)), rng.uniform(0.2, 0.9))
+        return fractal_noise(rng, h, w, _log_uniform(rng, 2.0, 16.0), int(rng.integers(3, 7)), rng.uniform(0.3, 0.9))
     if kind == "stripes":
         return _stripes(rng, h, w)
     if kind == "checker":
@@ -191,7 +192,10 @@ def choose_kind(rng: np.random.Generator, low_texture_prob: float = 0.12, repeti
     """Draw a procedural kind: low-texture with ``low_texture_prob``, repetitive with
     ``repetitive_prob``, otherwise irregular (noise, colour noise, blobs)."""
     u = rng.random()
-    group = LOW_TEXTURE_KINDS if u < low_texture_prob else REPETITIVE_KINDS if u < low_texture_prob + repetitive_prob else IRREGULAR_KINDS
+    if u < low_texture_prob:
+        group = LOW_TEXTURE_KINDS
+    else:
+        group = REPETITIVE_KINDS if u < low_texture_prob + repetitive_prob else IRREGULAR_KINDS
     return group[int(rng.integers(len(group)))]
 
 
@@ -221,7 +225,7 @@ def procedural_texture(
     if kind == "colour_noise":  # three independent fields: colours off any one palette curve
         chans = []
         for _ in range(3):
-            t = fractal_noise(rng, h, w, _log_uniform(rng, 1.5, 16.0), int(rng.integers(3, 6)), rng.uniform(0.4, 1.0))
+            t = fractal_noise(rng, h, w, _log_uniform(rng, 2.0, 16.0), int(rng.integers(3, 6)), rng.uniform(0.4, 1.0))
             lo, hi = np.sort(rng.uniform(0, 255, 2)) * brightness
             chans.append(cv2.convertScaleAbs(t, alpha=hi - lo, beta=lo))
         return cv2.merge(chans)
@@ -242,35 +246,51 @@ def procedural_texture(
 def photo_texture(
     rng: np.random.Generator,
     photo: np.ndarray,
-    anchor: tuple[float, float],
+    domain: tuple[float, float, float, float],
     zoom: tuple[float, float] = (0.5, 2.0),
     brightness: float = 1.0,
+    max_angle: float = math.pi,
+    max_cover_zoom: float = 3.0,
 ) -> Texture:
     """A random crop of a photograph, scaled, rotated, maybe mirrored and colour-shifted.
+
+    The zoom is raised (up to ``max_cover_zoom``) where needed for the crop to cover the whole
+    ``domain``; beyond that the photo repeats mirrored.
 
     Args:
         rng: the random generator.
         photo: (h, w, 3) uint8 RGB.
-        anchor: a left-view point (x, y) of the surface, mapped to a random point of the photo.
+        domain: the left-view box (x0, y0, x1, y1) of the surface points to cover, pixels.
         zoom: range of view pixels per photo pixel (log-uniform). Minified photos are taken
             from a ``cv2.pyrDown`` level so that bilinear sampling does not alias.
         brightness: multiplies the colours (the surface's shading).
+        max_angle: rotation drawn in [−max_angle, max_angle], radians.
+        max_cover_zoom: the largest zoom used to make the crop cover the domain.
 
     Returns:
         The :class:`Texture`.
     """
-    image = photo
-    step = 1.0 / _log_uniform(rng, *zoom)  # photo pixels per view pixel
+    x0, y0, x1, y1 = domain
+    dw, dh = max(x1 - x0, 1.0), max(y1 - y0, 1.0)
+    ph, pw = photo.shape[:2]
+    angle = rng.uniform(-max_angle, max_angle)
+    c, s = abs(math.cos(angle)), abs(math.sin(angle))
+    cover = max((c * dw + s * dh) / pw, (s * dw + c * dh) / ph)  # the zoom at which the crop just fits
+    z = max(_log_uniform(rng, *zoom), min(cover, max_cover_zoom))
+    image, step = photo, 1.0 / z  # photo pixels per view pixel
     while step > 1.25 and min(image.shape[:2]) >= 64:
         image = cv2.pyrDown(image)
         step /= 2
-    angle = rng.uniform(0, 2 * math.pi)
-    c, s = math.cos(angle) * step, math.sin(angle) * step
-    a = np.array([[c, -s], [s, c]])
+    ih, iw = image.shape[:2]
+    a = step * np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
     if rng.random() < 0.5:
         a[:, 0] = -a[:, 0]
-    target = np.array([rng.uniform(0, image.shape[1] - 1), rng.uniform(0, image.shape[0] - 1)])
-    affine = np.concatenate([a, (target - a @ np.asarray(anchor, dtype=np.float64))[:, None]], axis=1)
+    half_w, half_h = step * (c * dw + s * dh) / 2, step * (s * dw + c * dh) / 2  # the crop's half extent
+    target = np.array([
+        rng.uniform(half_w, iw - 1 - half_w) if iw - 1 > 2 * half_w else (iw - 1) / 2,
+        rng.uniform(half_h, ih - 1 - half_h) if ih - 1 > 2 * half_h else (ih - 1) / 2,
+    ])  # fmt: skip
+    affine = np.concatenate([a, (target - a @ np.array([(x0 + x1) / 2, (y0 + y1) / 2]))[:, None]], axis=1)
     gains = rng.uniform(0.75, 1.25, 3) * rng.uniform(0.8, 1.2)
     mix = np.diag(gains)
     if rng.random() < 0.3:
@@ -308,7 +328,8 @@ def load_photos(folder: str | Path, max_side: int = 512) -> list[np.ndarray]:
         side = max(img.shape[:2])
         if side > max_side:
             f = max_side / side
-            img = cv2.resize(img, (max(2, round(img.shape[1] * f)), max(2, round(img.shape[0] * f))), interpolation=cv2.INTER_AREA)
+            size = (max(2, round(img.shape[1] * f)), max(2, round(img.shape[0] * f)))
+            img = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
         photos.append(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
     if not photos:
         raise DataError(f"{path}: no readable images ({', '.join(IMAGE_SUFFIXES)}) in the texture folder")

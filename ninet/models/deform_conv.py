@@ -9,7 +9,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from ninet.models.warp import normalise_grid, pixel_grid
+from ninet.models.warp import full_precision, normalise_grid, pixel_grid
 from ninet.shapes import check_shapes
 
 
@@ -38,6 +38,7 @@ def deform_conv2d(
     dims = check_shapes(x=(x, "B C H W"), weight=(weight, "O C * *"), mask=(mask, f"B {taps} H W"))
     check_shapes(dims=dims, offset=(offset, f"B {2 * taps} H W"))
     b, c, h, w = x.shape
+    offset = full_precision(offset)  # sampling positions in float32 whatever the autocast dtype
     ky, kx = torch.meshgrid(
         (torch.arange(kh, dtype=offset.dtype, device=x.device) - kh // 2) * dilation,
         (torch.arange(kw, dtype=offset.dtype, device=x.device) - kw // 2) * dilation,
@@ -48,7 +49,9 @@ def deform_conv2d(
     sample_y = ys + ky.reshape(1, taps, 1, 1) + offset[:, :, 0]  # (B, K, H, W)
     sample_x = xs + kx.reshape(1, taps, 1, 1) + offset[:, :, 1]
     grid = normalise_grid(sample_y, sample_x, h, w).reshape(b, taps * h, w, 2)
-    columns = nn.functional.grid_sample(x, grid.to(x.dtype), mode="bilinear", padding_mode="zeros", align_corners=True)
+    columns = nn.functional.grid_sample(
+        full_precision(x), grid.to(full_precision(x).dtype), mode="bilinear", padding_mode="zeros", align_corners=True
+    )
     columns = columns.view(b, c, taps, h, w) * mask.unsqueeze(1)
     y = torch.einsum("bckhw,ock->bohw", columns, weight.reshape(out_ch, c, taps))
     return y if bias is None else y + bias.view(1, -1, 1, 1)

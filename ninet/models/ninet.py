@@ -17,7 +17,7 @@ from ninet.models.padding import InputPadder
 from ninet.models.propagation import Propagation
 from ninet.models.residual import ResidualStage
 from ninet.models.squeezed_volume import SqueezedVolume
-from ninet.models.warp import warped_error
+from ninet.models.warp import full_precision, warped_error
 from ninet.shapes import check_shapes
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -136,6 +136,8 @@ class NINet(nn.Module):
             confidence_pyramid=confidences,
         )
 
+    # Disparities, confidences and every sampling grid stay float32 under bf16/fp16 autocast: a bf16
+    # disparity of 150 px has a 1 px step, and a bf16 grid coordinate is off by ~W/256 pixels.
     def forward_padded(
         self, left: torch.Tensor, right: torch.Tensor
     ) -> tuple[list[torch.Tensor], list[torch.Tensor] | None, list[torch.Tensor] | None]:
@@ -156,17 +158,17 @@ class NINet(nn.Module):
         disparity: dict[int, torch.Tensor] = {}
         confidence: dict[int, torch.Tensor] = {}
         for s in (3, 2, 1, 0):
-            d = self.head(features[3]) if s == 3 else upsample2(disparity[s + 1])
+            d = full_precision(self.head(features[3])) if s == 3 else upsample2(disparity[s + 1])
             il, ir = left_pyr[s], right_pyr[s]
             normal = [normals[s]] if normals is not None else []
             if self.propagation is not None:
                 error = warped_error(il, ir, d, s)
-                confidence[s] = self.confidence[f"s{s}"](d, error, features[s], s)
+                confidence[s] = full_precision(self.confidence[f"s{s}"](d, error, features[s], s))
                 d = self.propagation[f"s{s}"](d, confidence[s], torch.cat([*normal, il, ir, error], 1))  # Eq. 4–6
             if s <= 2:
                 error = warped_error(il, ir, d, s)
                 query = torch.cat([il, ir, d / 2**s, error, *normal], 1)
-                d = torch.relu(d + 2**s * self.residual[f"s{s}"](query, features[s]))
+                d = torch.relu(d + 2**s * full_precision(self.residual[f"s{s}"](query, features[s])))
             disparity[s] = d
         return (
             [disparity[s] for s in range(4)],

@@ -8,11 +8,12 @@ from torch import nn
 from ninet.models.aggregation import AggregationUNet
 from ninet.models.blocks import scaled, upsample2
 from ninet.models.hourglass import Hourglass
+from ninet.models.warp import full_precision
 
 
 def unit(normals: torch.Tensor) -> torch.Tensor:
     """L2-normalise (B, 3, H, W) over the 3 channels."""
-    return nn.functional.normalize(normals, dim=1, eps=1e-6)
+    return nn.functional.normalize(full_precision(normals), dim=1, eps=1e-6)
 
 
 class NormalRefinement(nn.Module):

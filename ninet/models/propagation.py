@@ -10,7 +10,7 @@ import torch
 from torch import nn
 
 from ninet.models.blocks import scaled
-from ninet.models.warp import normalise_grid, pixel_grid
+from ninet.models.warp import full_precision, normalise_grid, pixel_grid
 from ninet.shapes import check_shapes
 
 #: (dy, dx) of the 8 neighbours p_i of the 3×3 window, row-major without the centre
@@ -32,6 +32,8 @@ def sample_neighbours(maps: torch.Tensor, offsets: torch.Tensor | None) -> torch
         padded = nn.functional.pad(maps, (1, 1, 1, 1))
         return torch.stack([padded[:, :, 1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w] for dy, dx in NEIGHBOURS], 2)
     check_shapes(dims={"B": b, "H": h, "W": w}, offsets=(offsets, "B 8 2 H W"))
+    offsets = full_precision(offsets)
+    maps = full_precision(maps)
     ys, xs = pixel_grid(h, w, offsets)
     fixed = torch.tensor(NEIGHBOURS, dtype=offsets.dtype, device=offsets.device).view(1, 8, 2, 1, 1)
     pos = offsets + fixed  # (B, 8, 2, H, W)
@@ -42,7 +44,9 @@ def sample_neighbours(maps: torch.Tensor, offsets: torch.Tensor | None) -> torch
     return sampled.view(b, c, 8, h, w)
 
 
-def normalise_affinities(affinity: torch.Tensor, confidence: torch.Tensor, normalisation: str = "paper", eps: float = 1e-6) -> torch.Tensor:
+def normalise_affinities(
+    affinity: torch.Tensor, confidence: torch.Tensor, normalisation: str = "paper", eps: float = 1e-6
+) -> torch.Tensor:
     """ã_i = a_i c_i / max(ε, Σ_j |a_j c_j|) (Eq. 5); ``"nlspn"`` uses max(1, Σ|a c|).
 
     Args:
@@ -118,7 +122,7 @@ class Propagation(nn.Module):
 
     def forward(self, disparity: torch.Tensor, confidence: torch.Tensor, guidance: torch.Tensor) -> torch.Tensor:
         """``disparity``, ``confidence`` (B, 1, H, W); ``guidance`` (B, guidance_ch, H, W) → (B, 1, H, W)."""
-        out = self.guidance(guidance)
+        out = full_precision(self.guidance(guidance))
         b, _, h, w = out.shape
         offsets = out[:, :16].reshape(b, 8, 2, h, w) if self.learn_offsets else None  # Eq. 4: Δp_i
         affinity = torch.tanh(out[:, -8:]) / self.gamma  # a_i = tanh(â_i)/γ

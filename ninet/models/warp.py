@@ -8,6 +8,11 @@ from torch import nn
 from ninet.shapes import check_shapes
 
 
+def full_precision(x: torch.Tensor) -> torch.Tensor:
+    """``x`` in float32 if it is bf16/fp16 (autocast), else unchanged (float64 stays float64)."""
+    return x.float() if x.dtype in (torch.float16, torch.bfloat16) else x
+
+
 def pixel_grid(height: int, width: int, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Pixel coordinates ``(ys, xs)``, each (1, H, W), dtype and device of ``like``."""
     ys = torch.arange(height, dtype=like.dtype, device=like.device).view(1, height, 1).expand(1, height, width)
@@ -34,9 +39,17 @@ def warp_right_to_left(right: torch.Tensor, disparity: torch.Tensor) -> torch.Te
     """
     dims = check_shapes(right=(right, "B C H W"), disparity=(disparity, "B 1 H W"))
     h, w = dims["H"], dims["W"]
+    disparity = full_precision(disparity)
     ys, xs = pixel_grid(h, w, disparity)
     grid = normalise_grid(ys.expand_as(disparity[:, 0]), xs - disparity[:, 0], h, w)
-    return nn.functional.grid_sample(right, grid.to(right.dtype), mode="bilinear", padding_mode="border", align_corners=True)
+    # sampled in float32 whatever the autocast dtype: a reduced-precision grid misplaces pixels
+    return nn.functional.grid_sample(
+        full_precision(right),
+        grid.to(full_precision(right).dtype),
+        mode="bilinear",
+        padding_mode="border",
+        align_corners=True,
+    )
 
 
 def warped_error(left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor, scale: int) -> torch.Tensor:

@@ -52,7 +52,8 @@ def test_synth_writes_what_sceneflow_reads_back(capsys, tmp_path):
     report = check(capsys, f"sceneflow:{out}")
     assert (report["pairs"], report["with_disparity"]) == (3, 3)
     data = sceneflow(out, "train")
-    scene = render_scene(12, SynthConfig(height=64, width=96))
+    scene = render_scene(12, SynthConfig.for_size(64, 96))
+    assert scene["occlusion"].mean() < 0.5 and scene["disparity"].max() <= 32
     sample = data[1]
     assert np.array_equal((sample.left.numpy().transpose(1, 2, 0) * 255).round().astype(np.uint8), scene["left"])
     assert np.array_equal(sample.disparity[0].numpy(), scene["disparity"])

@@ -39,7 +39,8 @@ def test_plane_gives_exact_normal(kernel, a, b, c):
 def test_float32_plane_is_exact_too():
     n, _ = normals_from_disparity(plane(0.3, -0.2, 40.0, dtype=torch.float32))
     assert n.dtype == torch.float32
-    assert (n[0, :, 1:-1, 1:-1] - torch.tensor(unit([-0.3, 0.2, 1.0]), dtype=torch.float32).view(3, 1, 1)).abs().max() < 1e-5
+    expected = torch.tensor(unit([-0.3, 0.2, 1.0]), dtype=torch.float32).view(3, 1, 1)
+    assert (n[0, :, 1:-1, 1:-1] - expected).abs().max() < 1e-5
 
 
 @pytest.mark.parametrize("a, b, c", PLANES[:2])
@@ -58,17 +59,21 @@ def test_hand_computed_3x3():
     d = torch.tensor([[1.0, 2.0, 4.0], [2.0, 3.0, 5.0], [4.0, 6.0, 9.0]], dtype=torch.float64).view(1, 1, 3, 3)
     # Scharr at the centre: g_x = (−3·1 + 3·4) + (−10·2 + 10·5) + (−3·4 + 3·9) = 9 + 30 + 15 = 54
     #                       g_y = (−3·1 − 10·2 − 3·4) + (3·4 + 10·6 + 3·9) = −35 + 99 = 64
-    # normalised: (g_x, g_y) = (54/32, 64/32) = (1.6875, 2.0); ‖(−1.6875, −2, 1)‖ = √7.84765625 = 2.8013668538768712
+    # normalised: (g_x, g_y) = (54/32, 64/32) = (1.6875, 2.0)
+    # ‖(−1.6875, −2, 1)‖ = √7.84765625 = 2.8013668538768712
     n, ok = normals_from_disparity(d)
     assert ok[0, 0].tolist() == [[False] * 3, [False, True, False], [False] * 3]
     expected = [-0.6023845101417663, -0.7139371972050563, 0.35696859860252816]
     assert n[0, :, 1, 1].tolist() == pytest.approx(expected, abs=1e-12)
     # unnormalised Scharr: (−54, −64, 1) / 83.74365647617735
     n, _ = normals_from_disparity(d, normalised=False)
-    assert n[0, :, 1, 1].tolist() == pytest.approx([-0.6448249607462678, -0.7642369905140952, 0.011941202976782738], abs=1e-12)
-    # Sobel: g_x = (−1 + 4) + (−4 + 10) + (−4 + 9) = 14 → 1.75; g_y = (−1 − 4 − 4) + (4 + 12 + 9) = 16 → 2.0
+    expected = [-0.6448249607462678, -0.7642369905140952, 0.011941202976782738]
+    assert n[0, :, 1, 1].tolist() == pytest.approx(expected, abs=1e-12)
+    # Sobel: g_x = (−1 + 4) + (−4 + 10) + (−4 + 9) = 14 → 14/8 = 1.75
+    #        g_y = (−1 − 4 − 4) + (4 + 12 + 9) = 16 → 16/8 = 2.0; ‖(−1.75, −2, 1)‖ = 2.839454172900137
     n, _ = normals_from_disparity(d, kernel="sobel")
-    assert n[0, :, 1, 1].tolist() == pytest.approx([-0.6163156344279367, -0.7043607250604991, 0.35218036253024954], abs=1e-12)
+    expected = [-0.6163156344279367, -0.7043607250604991, 0.35218036253024954]
+    assert n[0, :, 1, 1].tolist() == pytest.approx(expected, abs=1e-12)
     # invalid pixels report (0, 0, 1)
     assert n[0, :, 0, 0].tolist() == [0.0, 0.0, 1.0]
 

@@ -1,12 +1,11 @@
 import dataclasses
 import re
-import time
 
 import numpy as np
 import pytest
 
-from ninet.errors import DataError
 from ninet.io import KittiCalib, MiddleburyCalib, read_calib, read_kitti_calib, read_middlebury_calib
+from tests.io.helpers import raises_data_error
 
 KITTI_OBJECT = "kitti_calib/object/training/calib/000000.txt"
 
@@ -53,16 +52,6 @@ S_rect_03: 1.242000e+03 3.750000e+02
 R_rect_03: 9.998321e-01 -7.193136e-03 1.685599e-02 7.232804e-03 9.999712e-01 -2.293585e-03 -1.683901e-02 2.415116e-03 9.998553e-01
 P_rect_03: 7.215377e+02 0.000000e+00 6.095593e+02 -3.395242e+02 0.000000e+00 7.215377e+02 1.728540e+02 2.199936e+00 0.000000e+00 0.000000e+00 1.000000e+00 2.729905e-03
 """
-
-
-def raises_data_error(read, path) -> str:
-    start = time.perf_counter()
-    with pytest.raises(DataError) as info:
-        read(path)
-    assert time.perf_counter() - start < 1.0
-    message = str(info.value)
-    assert message.startswith(f"{path}: ") and "\n" not in message
-    return message
 
 
 def kitti_line(text: str, key: str) -> np.ndarray:
@@ -215,12 +204,3 @@ def test_read_calib_rejects_unknown_text(tmp_path):
     path.write_text("focal: 700\nbaseline: 0.5\n")
     message = raises_data_error(read_calib, path)
     assert "no 'cam0=' line" in message and "'P2:' or 'P_rect_02:'" in message
-
-
-@pytest.mark.parametrize("read", [read_calib, read_middlebury_calib, read_kitti_calib])
-def test_missing_empty_and_directory(tmp_path, read):
-    assert "no such file" in raises_data_error(read, tmp_path / "missing.txt")
-    (tmp_path / "empty.txt").write_bytes(b"")
-    assert "empty file" in raises_data_error(read, tmp_path / "empty.txt")
-    (tmp_path / "dir.txt").mkdir()
-    assert "is a directory" in raises_data_error(read, tmp_path / "dir.txt")

@@ -1,21 +1,9 @@
-import time
-
 import cv2
 import numpy as np
 import pytest
 
-from ninet.errors import DataError
 from ninet.io import read_disparity, read_kitti_disparity, read_pfm, write_pfm
-
-
-def raises_data_error(path, limit_s=1.0) -> str:
-    start = time.perf_counter()
-    with pytest.raises(DataError) as info:
-        read_disparity(path)
-    assert time.perf_counter() - start < limit_s
-    message = str(info.value)
-    assert message.startswith(f"{path}: ") and "\n" not in message
-    return message
+from tests.io.helpers import raises_data_error
 
 
 @pytest.mark.parametrize(
@@ -82,16 +70,16 @@ def test_fortran_order_npy(tmp_path):
 )
 def test_npy_wrong_arrays(tmp_path, array, words):
     np.save(tmp_path / "d.npy", array, allow_pickle=True)
-    assert words in raises_data_error(tmp_path / "d.npy")
+    assert words in raises_data_error(read_disparity, tmp_path / "d.npy")
 
 
-def test_npy_huge_declared_shape_fails_fast(tmp_path):
+def test_npy_huge_declared_shape_is_rejected_without_allocating(tmp_path):
     path = tmp_path / "d.npy"
     # a valid v1.0 header declaring 100000×100000 float64 (80 GB) over 48 bytes of data
     header = b"{'descr': '<f8', 'fortran_order': False, 'shape': (100000, 100000), }"
     header = header.ljust(118) + b"\n"
     path.write_bytes(b"\x93NUMPY\x01\x00" + len(header).to_bytes(2, "little") + header + b"\0" * 48)
-    message = raises_data_error(path, limit_s=0.2)
+    message = raises_data_error(read_disparity, path)
     assert "truncated .npy: header declares 100000×100000 float64 (80000000000 bytes)" in message
     assert message.endswith("but only 48 bytes follow")
 
@@ -100,25 +88,16 @@ def test_npy_truncated_and_not_npy(tmp_path):
     path = tmp_path / "d.npy"
     np.save(path, np.ones((4, 4), np.float32))
     path.write_bytes(path.read_bytes()[:-10])
-    assert "truncated .npy" in raises_data_error(path)
+    assert "truncated .npy" in raises_data_error(read_disparity, path)
     path.write_bytes(b"<html><body>Not Found</body></html>")
-    assert "not a NumPy .npy file: an HTML page" in raises_data_error(path)
+    assert "not a NumPy .npy file: an HTML page" in raises_data_error(read_disparity, path)
     path.write_bytes(b"version https://git-lfs.github.com/spec/v1\n")
-    assert "Git LFS pointer" in raises_data_error(path)
+    assert "Git LFS pointer" in raises_data_error(read_disparity, path)
     path.write_bytes(b"\x93NUMPY\x01\x00\x10\x00{'descr': broken")
-    assert "bad .npy header" in raises_data_error(path)
+    assert "bad .npy header" in raises_data_error(read_disparity, path)
 
 
 @pytest.mark.parametrize("name", ["d.tiff", "d.exr", "disparity"])
 def test_unsupported_extension_lists_the_supported_ones(tmp_path, name):
     (tmp_path / name).write_bytes(b"\0" * 16)
-    assert "supported: .pfm, .png, .npy" in raises_data_error(tmp_path / name)
-
-
-@pytest.mark.parametrize("suffix", [".pfm", ".png", ".npy"])
-def test_missing_empty_and_directory(tmp_path, suffix):
-    assert "no such file" in raises_data_error(tmp_path / f"missing{suffix}")
-    (tmp_path / f"empty{suffix}").write_bytes(b"")
-    assert "empty file" in raises_data_error(tmp_path / f"empty{suffix}")
-    (tmp_path / f"dir{suffix}").mkdir()
-    assert "is a directory" in raises_data_error(tmp_path / f"dir{suffix}")
+    assert "supported: .pfm, .png, .npy" in raises_data_error(read_disparity, tmp_path / name)

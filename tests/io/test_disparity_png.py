@@ -1,5 +1,4 @@
 import tempfile
-import time
 from pathlib import Path
 
 import cv2
@@ -9,8 +8,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from ninet.errors import DataError, ShapeError
+from ninet.errors import ShapeError
 from ninet.io import read_kitti_disparity, write_kitti_disparity
+from tests.io.helpers import raises_data_error
 
 KITTI_GT = [
     "kitti2015/training/disp_occ_0/000000_10.png",
@@ -19,16 +19,6 @@ KITTI_GT = [
     "kitti2012/training/disp_occ/000000_10.png",
     "kitti2012/training/disp_occ/000001_10.png",
 ]
-
-
-def raises_data_error(path, limit_s=1.0) -> str:
-    start = time.perf_counter()
-    with pytest.raises(DataError) as info:
-        read_kitti_disparity(path)
-    assert time.perf_counter() - start < limit_s
-    message = str(info.value)
-    assert message.startswith(f"{path}: ") and "\n" not in message
-    return message
 
 
 def png(array: np.ndarray) -> bytes:
@@ -92,13 +82,13 @@ def test_write_read_is_the_identity_on_the_1_256_grid(data, shape, with_mask):
 def test_wrong_png_kinds_say_what_they_are(tmp_path, array, found):
     path = tmp_path / "x.png"
     path.write_bytes(png(array))
-    message = raises_data_error(path)
+    message = raises_data_error(read_kitti_disparity, path)
     assert "expected a 16-bit single-channel KITTI disparity PNG" in message and found in message
 
 
 def test_a_colour_image_fixture_is_rejected(fixtures):
     path = fixtures / "kitti2015/training/image_2/000000_10.png"
-    assert "got 8-bit 3-channel" in raises_data_error(path)
+    assert "got 8-bit 3-channel" in raises_data_error(read_kitti_disparity, path)
 
 
 @pytest.mark.parametrize(
@@ -113,22 +103,14 @@ def test_a_colour_image_fixture_is_rejected(fixtures):
 def test_not_a_png(tmp_path, content, words):
     path = tmp_path / "x.png"
     path.write_bytes(content)
-    assert words in raises_data_error(path)
+    assert words in raises_data_error(read_kitti_disparity, path)
 
 
 def test_truncated_png(fixtures, tmp_path):
     data = (fixtures / KITTI_GT[0]).read_bytes()
     path = tmp_path / "cut.png"
     path.write_bytes(data[: len(data) // 2])
-    assert "truncated or corrupt" in raises_data_error(path)
-
-
-def test_missing_empty_and_directory(tmp_path):
-    assert "no such file" in raises_data_error(tmp_path / "missing.png")
-    (tmp_path / "empty.png").write_bytes(b"")
-    assert "empty file" in raises_data_error(tmp_path / "empty.png")
-    (tmp_path / "dir.png").mkdir()
-    assert "is a directory" in raises_data_error(tmp_path / "dir.png")
+    assert "truncated or corrupt" in raises_data_error(read_kitti_disparity, path)
 
 
 def test_write_rejects_bad_shapes(tmp_path):

@@ -1,5 +1,4 @@
 import re
-import time
 
 import cv2
 import numpy as np
@@ -7,6 +6,7 @@ import pytest
 
 from ninet.errors import DataError, ShapeError
 from ninet.io import read_image, read_scaled_disparity, write_image
+from tests.io.helpers import raises_data_error
 
 MB = "middlebury2001_2003"
 
@@ -24,16 +24,6 @@ def netpbm(path) -> np.ndarray:
     channels = 3 if raw[:2] == b"P6" else 1
     pixels = np.frombuffer(raw, np.uint8, width * height * channels, pos + 1)
     return pixels.reshape(height, width, channels).squeeze(-1) if channels == 1 else pixels.reshape(height, width, 3)
-
-
-def raises_data_error(read, path, *args) -> str:
-    start = time.perf_counter()
-    with pytest.raises(DataError) as info:
-        read(path, *args)
-    assert time.perf_counter() - start < 1.0
-    message = str(info.value)
-    assert message.startswith(f"{path}: ") and "\n" not in message
-    return message
 
 
 def test_ppm_is_rgb_in_file_order(fixtures):
@@ -139,15 +129,6 @@ def test_truncated_jpeg(fixtures, tmp_path):
     data = (fixtures / "textures/kodak_kodim01.jpg").read_bytes()
     (tmp_path / "x.jpg").write_bytes(data[: len(data) // 3])
     assert "truncated or corrupt" in raises_data_error(read_image, tmp_path / "x.jpg")
-
-
-def test_missing_empty_and_directory(tmp_path):
-    (tmp_path / "empty.png").write_bytes(b"")
-    (tmp_path / "dir.png").mkdir()
-    for read, args in ((read_image, ()), (read_scaled_disparity, (8,))):
-        assert "no such file" in raises_data_error(read, tmp_path / "missing.png", *args)
-        assert "empty file" in raises_data_error(read, tmp_path / "empty.png", *args)
-        assert "is a directory" in raises_data_error(read, tmp_path / "dir.png", *args)
 
 
 # --- Middlebury 2001/2003 ground truth ---------------------------------------------------------

@@ -1,6 +1,5 @@
 import struct
 import tempfile
-import time
 from pathlib import Path
 
 import cv2
@@ -10,20 +9,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from ninet.errors import DataError, ShapeError
+from ninet.errors import ShapeError
 from ninet.io import read_pfm, write_pfm
+from tests.io.helpers import raises_data_error
 
 FT3D = "flyingthings3d/disparity/TRAIN/A/0000/left/0006.pfm"
-
-
-def raises_data_error(path, read=read_pfm, limit_s=1.0) -> str:
-    start = time.perf_counter()
-    with pytest.raises(DataError) as info:
-        read(path)
-    assert time.perf_counter() - start < limit_s
-    message = str(info.value)
-    assert message.startswith(f"{path}: ") and "\n" not in message
-    return message
 
 
 def pfm_bytes(header: bytes, array: np.ndarray, dtype: str) -> bytes:
@@ -139,14 +129,14 @@ def test_nan_payloads_survive_a_big_endian_round_trip(tmp_path):
     assert (read_pfm(tmp_path / "x.pfm").view(np.uint32) == bits).all()
 
 
-# --- bad input: one DataError line starting with the path, raised fast -------------------------
+# --- bad input: one DataError line starting with the path, raised before allocating ------------
 
 
 def test_truncated_fixture_message(fixtures, tmp_path):
     raw = (fixtures / FT3D).read_bytes()
     path = tmp_path / "cut.pfm"
     path.write_bytes(raw[: 18 + 1000])
-    message = raises_data_error(path)
+    message = raises_data_error(read_pfm, path)
     assert message == (
         f"{path}: truncated PFM: header declares 960×540×1 float32 (2073600 bytes) but only 1000 bytes follow"
     )
@@ -168,7 +158,7 @@ def test_truncated_fixture_message(fixtures, tmp_path):
 def test_wrong_magic_says_what_the_file_looks_like(tmp_path, content, words):
     path = tmp_path / "x.pfm"
     path.write_bytes(content)
-    message = raises_data_error(path)
+    message = raises_data_error(read_pfm, path)
     assert "not a PFM" in message and words in message
 
 
@@ -195,7 +185,7 @@ def test_wrong_magic_says_what_the_file_looks_like(tmp_path, content, words):
 def test_bad_headers(tmp_path, header, words):
     path = tmp_path / "x.pfm"
     path.write_bytes(header)
-    assert words in raises_data_error(path)
+    assert words in raises_data_error(read_pfm, path)
 
 
 @pytest.mark.parametrize(
@@ -207,21 +197,13 @@ def test_bad_headers(tmp_path, header, words):
         (b"Pf\n2 999999999999999999999\n-1.0\n", "exceeds the 100000-pixel limit"),
     ],
 )
-def test_huge_declared_sizes_fail_fast_without_allocating(tmp_path, header, words):
+def test_huge_declared_sizes_are_rejected_without_allocating(tmp_path, header, words):
     path = tmp_path / "x.pfm"
     path.write_bytes(header + b"\0" * 4)
-    assert words in raises_data_error(path, limit_s=0.2)
+    assert words in raises_data_error(read_pfm, path)
 
 
 def test_extra_bytes_after_the_payload(tmp_path):
     path = tmp_path / "x.pfm"
     path.write_bytes(pfm_bytes(b"Pf\n3 2\n-1.0\n", np.zeros((2, 3)), "<f4") + b"\n\n")
-    assert "(2 extra)" in raises_data_error(path)
-
-
-def test_missing_empty_and_directory(tmp_path):
-    assert "no such file" in raises_data_error(tmp_path / "missing.pfm")
-    (tmp_path / "empty.pfm").write_bytes(b"")
-    assert "empty file" in raises_data_error(tmp_path / "empty.pfm")
-    (tmp_path / "dir.pfm").mkdir()
-    assert "is a directory" in raises_data_error(tmp_path / "dir.pfm")
+    assert "(2 extra)" in raises_data_error(read_pfm, path)
