@@ -91,7 +91,8 @@ def _compute_dtype(*tensors: torch.Tensor) -> torch.dtype:
 def _masked_mean(values: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
     """Σ w·v / Σ w, exactly 0 (zero gradient) where Σ w = 0; ``weight`` ≥ 0."""
     total = weight.sum()
-    return (values * weight).sum() / total.clamp_min(torch.finfo(total.dtype).tiny)
+    # Σ w = 0 → 0 / 1: a huge 1/tiny here would overflow in the backward pass, and inf · 0 is NaN
+    return (values * weight).sum() / torch.where(total > 0, total, torch.ones_like(total))
 
 
 def disparity_loss(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor, beta: float = 1.0) -> torch.Tensor:
@@ -158,7 +159,11 @@ def normal_loss(
     pred = pred.to(dtype)
     target = torch.where(valid, target.to(dtype), pred.detach())
     per_pixel = F.smooth_l1_loss(pred, target, reduction="none", beta=beta).mean(dim=1, keepdim=True)
-    w = valid.to(dtype) if weight is None else torch.where(valid, weight.to(dtype), torch.zeros((), dtype=dtype, device=pred.device))
+    w = (
+        valid.to(dtype)
+        if weight is None
+        else torch.where(valid, weight.to(dtype), torch.zeros((), dtype=dtype, device=pred.device))
+    )
     return _masked_mean(per_pixel, w)
 
 
@@ -266,12 +271,12 @@ def targets_at_scale(
         raise ShapeError("normal_valid: needed with normals")
     check_shapes(dims, normals=(normals, "B 3 H W"), normal_valid=(normal_valid, "B 1 H W"))
     _check_valid(normal_valid, "normal_valid")
+    if normal_weight is not None:
+        check_shapes(dims, normal_weight=(normal_weight, "B 1 H W"))
     dtype = _compute_dtype(normals)
     zero = torch.zeros((), dtype=dtype, device=normals.device)
     mask = normal_valid.to(dtype)
     weight = mask if normal_weight is None else torch.where(normal_valid, normal_weight.to(dtype), zero)
-    if normal_weight is not None:
-        check_shapes(dims, normal_weight=(normal_weight, "B 1 H W"))
     n = torch.where(normal_valid, normals.to(dtype), zero)  # NaN-safe
     if factor > 1:
         n = F.avg_pool2d(n, factor, stride=factor)
@@ -304,7 +309,9 @@ def _fit(pred: torch.Tensor, target: torch.Tensor, name: str) -> torch.Tensor:
 
 
 def _batch_targets(batch: Any, device: torch.device, scale: int, max_disp: float, with_normals: bool) -> dict:
-    move = lambda t: None if t is None else t.to(device)  # noqa: E731
+    def move(t: torch.Tensor | None) -> torch.Tensor | None:
+        return None if t is None else t.to(device)
+
     return targets_at_scale(
         move(batch.disparity),
         move(batch.valid),
@@ -334,7 +341,7 @@ def _pyramid_loss(output: StereoOutput, batch: Any, weights: LossWeights, parts:
     _check_pyramid("disparities", output.disparities, weights)
     lam = {"disparity": weights.disparity, "normal": weights.normal, "confidence": weights.confidence}
     per_scale: dict[str, torch.Tensor] = {}
-    weighted: dict[str, torch.Tensor] = {p: 0.0 for p in parts}
+    weighted: dict[str, torch.Tensor | float] = {p: 0.0 for p in parts}
     for s, lam_s in enumerate(weights.scales):
         t = _batch_targets(batch, device, s, weights.max_disp, with_normals="normal" in parts)
         d = _fit(output.disparities[s], t["disparity"], f"disparities[{s}]")
@@ -367,16 +374,19 @@ class NINetLoss(torch.nn.Module):
 
     Example:
         >>> from types import SimpleNamespace
-        >>> batch = SimpleNamespace(disparity=torch.full((1, 1, 8, 8), 10.0), valid=torch.ones(1, 1, 8, 8, dtype=torch.bool))
-        >>> out = StereoOutput(disparity=batch.disparity, disparities=[torch.full((1, 1, 8 >> s, 8 >> s), 10.0) for s in range(4)])
-        >>> NINetLoss()(out, batch).terms["disparity"]
-        0.0
+        >>> gt = torch.full((1, 1, 8, 8), 10.0)
+        >>> batch = SimpleNamespace(disparity=gt, valid=torch.ones(1, 1, 8, 8, dtype=torch.bool))
+        >>> pyramid = [torch.full((1, 1, 8 >> s, 8 >> s), 10.5) for s in range(4)]  # 0.5 px error
+        >>> NINetLoss()(StereoOutput(disparity=pyramid[0], disparities=pyramid), batch).terms["disparity"]  # 3.2·5·0.125
+        2.0
     """
 
     def __init__(self, weights: LossWeights = LossWeights()):
         super().__init__()
         if len(weights.scales) != NUM_SCALES:
-            raise ConfigError(f"LossWeights.scales: expected {NUM_SCALES} weights (s = 0 … 3), got {len(weights.scales)}")
+            raise ConfigError(
+                f"LossWeights.scales: expected {NUM_SCALES} weights (s = 0 … 3), got {len(weights.scales)}"
+            )
         self.weights = weights
 
     def forward(self, output: StereoOutput, batch: Any) -> LossTerms:

@@ -5,11 +5,10 @@ from __future__ import annotations
 import os
 import sys
 
-import click
 import typer
 
 from ninet.errors import NinetError
-from ninet_cli import data, info, pseudo_normals, synth, variants
+from ninet_cli import data, info, pseudo_normals, synth, train, variants
 from ninet_cli._util import err_console
 
 app = typer.Typer(
@@ -23,6 +22,7 @@ app.command("variants")(variants.variants_command)
 app.command("info")(info.info_command)
 app.add_typer(data.app, name="data")
 app.command("synth")(synth.synth_command)
+app.command("train")(train.train_command)
 app.command("pseudo-normals")(pseudo_normals.pseudo_normals_command)
 
 
@@ -36,14 +36,16 @@ def main(argv: list[str] | None = None) -> int:
             raise
         err_console.print(f"[bold red]error:[/] {exc}", markup=True, highlight=False)
         return 2
-    except click.exceptions.Exit as exc:
+    except typer.Exit as exc:
         return exc.exit_code
-    except click.ClickException as exc:
-        exc.show()
-        return exc.exit_code
-    except click.exceptions.Abort:
+    except typer.Abort:
         err_console.print("aborted")
         return 130
+    except Exception as exc:  # usage errors: typer's (vendored) click exceptions show themselves
+        if hasattr(exc, "show") and hasattr(exc, "exit_code"):
+            exc.show()
+            return exc.exit_code
+        raise
 
 
 def run() -> None:

@@ -1,0 +1,349 @@
+"""The training loop: the paper's losses and schedule, validation, atomic checkpoints, exact resume, NaN guard."""
+
+from __future__ import annotations
+
+import math
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import torch
+from torch.utils.data import DataLoader, Subset
+
+from ninet.checkpoint import load_weights, save_checkpoint
+from ninet.data.augment import Augment
+from ninet.data.sample import collate
+from ninet.errors import DataError
+from ninet.losses import LossWeights, NINetLoss, normal_only_loss
+from ninet.metrics import MetricAccumulator
+from ninet.registry import create_model
+from ninet.train import distributed as dist_utils
+from ninet.train.config import TrainConfig
+from ninet.train.precision import autocast, memory_format, resolve_device, resolve_precision
+from ninet.train.run_dir import BEST, CONFIG, LAST, STATE, RunDir
+from ninet.train.sampler import EpochIndexed, ResumableSampler
+from ninet.train.schedule import Schedule
+from ninet.training_state import load_training_state, save_training_state
+
+
+class Events(Protocol):
+    """What the loop reports (the CLI draws a progress bar from it)."""
+
+    def started(self, info: dict[str, Any]) -> None: ...
+    def stepped(self, row: dict[str, Any]) -> None: ...
+    def validated(self, row: dict[str, Any]) -> None: ...
+    def note(self, text: str) -> None: ...
+
+
+class _Silent:
+    def started(self, info): ...
+    def stepped(self, row): ...
+    def validated(self, row): ...
+    def note(self, text): ...
+
+
+@dataclass
+class TrainResult:
+    """How a run ended: ``status`` is "completed", "interrupted" (checkpoint written) or "diverged"."""
+
+    run_dir: Path
+    status: str
+    step: int
+    total_steps: int
+    skipped_steps: int = 0
+    best_epe: float | None = None
+    last_validation: dict[str, Any] | None = None
+    message: str = ""
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def _batch_epe(disparity: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) -> float:
+    err = (disparity.detach().float() - target).abs()[valid]
+    return float(err.mean()) if err.numel() else float("nan")
+
+
+def _frozen_bn(model: torch.nn.Module) -> None:
+    for module in model.modules():
+        if isinstance(module, torch.nn.modules.batchnorm._BatchNorm):
+            module.eval()
+
+
+class Trainer:
+    """One run. ``resume=True`` continues the run in ``run_path`` from its last checkpoint.
+
+    Args:
+        config: the run's settings.
+        run_path: the run folder (default ``config.out/config.name`` or a fresh timestamped one).
+        resume: continue an existing run exactly where its last checkpoint left it.
+        events: progress reporting.
+        handle_signals: SIGINT/SIGTERM request a checkpoint and a clean stop at the next step.
+    """
+
+    def __init__(self, config: TrainConfig, run_path: Path | None = None, resume: bool = False,
+                 events: Events | None = None, handle_signals: bool = False):  # fmt: skip
+        self.config = config
+        self.events = events or _Silent()
+        self.resume = resume
+        self.handle_signals = handle_signals
+        self.stop_requested = False
+        self.device = resolve_device(config.device)
+        self.dist = dist_utils.init_distributed(self.device)
+        if self.device.type == "cuda" and self.dist.enabled:
+            self.device = torch.device("cuda", self.dist.local_rank)
+            torch.cuda.set_device(self.device)
+        self.precision = resolve_precision(config.precision, self.device)
+        self.memory_format = memory_format(self.precision, self.device)
+        if resume:
+            self.run = RunDir.existing(run_path, writer=self.dist.is_main)
+        else:
+            self.run = RunDir(run_path or RunDir.fresh_path(config.out, config.name, config.variant), writer=self.dist.is_main)
+        self._build()
+
+    # ----------------------------------------------------------------------------------- setup
+    def _build(self) -> None:
+        c = self.config
+        torch.manual_seed(c.seed)
+        model = create_model(c.variant, width=c.width, max_disp=c.max_disp, **c.model_overrides)
+        if c.init_checkpoint:
+            load_weights(model, c.init_checkpoint)
+        self.model = model.to(self.device, memory_format=self.memory_format)
+        self.train_set = self._open_train()
+        self.val_set = self._open_val()
+        self.sampler = ResumableSampler(len(self.train_set), c.batch_size, c.seed, self.dist.rank, self.dist.world)
+        if self.sampler.batches_per_epoch < 1:
+            raise DataError(f"{c.data}: {len(self.train_set)} training pairs are fewer than one batch of {c.batch_size} per process")
+        steps_per_epoch = self.sampler.batches_per_epoch
+        total = c.steps or int(math.ceil((c.epochs or 1.0) * steps_per_epoch))
+        normal_fraction = c.normal_fraction if model.config.normal_branch else 0.0
+        self.schedule = Schedule.build(total, steps_per_epoch, c.lr, normal_fraction, c.milestones, c.lr_factors)
+        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=c.lr, betas=c.betas)
+        self.scaler = torch.amp.GradScaler("cuda") if self.precision == "fp16" else None
+        self.loss_fn = NINetLoss(LossWeights(**{"max_disp": float(c.max_disp), **c.loss}))
+        self.step, self.skipped, self.bad_in_a_row, self.best_epe = 0, 0, 0, None
+        self.last_val: dict[str, Any] | None = None
+        if self.resume:
+            self._load_state()
+        self.net = self.model
+        if self.dist.enabled:
+            self.net = torch.nn.parallel.DistributedDataParallel(
+                self.model,
+                device_ids=[self.device.index] if self.device.type == "cuda" else None,
+                find_unused_parameters=self.schedule.normal_steps > 0,
+            )
+
+    def _open_train(self):
+        from ninet.data.spec import open_dataset
+
+        c = self.config
+        dataset = open_dataset(c.data, split="train", transform=Augment(crop=c.crop), seed=c.seed)
+        if len(dataset) == 0:
+            raise DataError(f"{c.data}: no training pairs with ground truth")
+        raw = dataset.datasets[0] if hasattr(dataset, "datasets") else dataset
+        arrays = raw.load_arrays(0)
+        h, w = arrays["left"].shape[:2]
+        if c.crop[0] > h or c.crop[1] > w:
+            raise DataError(f"{c.data}: --crop {c.crop[0]}x{c.crop[1]} is larger than its images ({h}x{w})")
+        return dataset
+
+    def _open_val(self):
+        from ninet.data.spec import open_dataset
+        from ninet.data.synth_dataset import SyntheticDataset
+
+        c = self.config
+        if c.val:
+            dataset = open_dataset(c.val, split="val")
+        elif c.data.startswith("synth"):
+            dataset = SyntheticDataset(c.val_count, *c.crop, validation=True)
+        else:
+            try:
+                dataset = open_dataset(c.data, split="val")
+            except DataError:
+                dataset = SyntheticDataset(c.val_count, *c.crop, validation=True)
+            if len(dataset) == 0:
+                dataset = SyntheticDataset(c.val_count, *c.crop, validation=True)
+        return Subset(dataset, range(min(len(dataset), c.val_count)))
+
+    # ----------------------------------------------------------------------------- state
+    def _state(self) -> dict[str, Any]:
+        return {
+            "model": self.model.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "scaler": self.scaler.state_dict() if self.scaler is not None else None,
+            "step": self.step,
+            "skipped": self.skipped,
+            "bad_in_a_row": self.bad_in_a_row,
+            "best_epe": self.best_epe,
+            "last_val": self.last_val,
+            "torch_rng": torch.get_rng_state(),
+        }
+
+    def _load_state(self) -> None:
+        state = load_training_state(self.run.file(STATE))
+        self.model.load_state_dict(state["model"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        if self.scaler is not None and state.get("scaler"):
+            self.scaler.load_state_dict(state["scaler"])
+        self.step, self.skipped, self.bad_in_a_row = state["step"], state["skipped"], state["bad_in_a_row"]
+        self.best_epe, self.last_val = state["best_epe"], state["last_val"]
+        torch.set_rng_state(state["torch_rng"])
+        self.run.truncate_after(self.step)
+
+    def _checkpoint(self) -> None:
+        if self.dist.is_main:
+            info = {"step": self.step, "total_steps": self.schedule.total_steps, "train": self.config.to_dict()}
+            save_training_state(self.run.file(STATE), self._state())
+            save_checkpoint(self.run.file(LAST), self.model, metrics=self.last_val or {}, **info)
+        dist_utils.barrier(self.dist)
+
+    # ------------------------------------------------------------------------------ loop
+    def _request_stop(self, signum, frame) -> None:  # noqa: ARG002
+        self.stop_requested = True
+
+    def fit(self) -> TrainResult:
+        """Train to ``schedule.total_steps``; returns how it ended (never exits the process)."""
+        c, s = self.config, self.schedule
+        if self.dist.is_main and not self.resume:
+            self.config.save(self.run.file(CONFIG), model=self.model.config.to_dict(), precision=self.precision,
+                             device=str(self.device), world_size=self.dist.world, total_steps=s.total_steps)  # fmt: skip
+        previous = {}
+        if self.handle_signals and threading.current_thread() is threading.main_thread():
+            previous = {sig: signal.signal(sig, self._request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+        info = {"run_dir": str(self.run.path), "total_steps": s.total_steps, "start_step": self.step, "precision": self.precision,
+                "device": str(self.device), "world_size": self.dist.world, "effective_batch": c.batch_size * self.dist.world,
+                "train_pairs": len(self.train_set), "val_pairs": len(self.val_set), "normal_steps": s.normal_steps}  # fmt: skip
+        self.events.started(info)
+        self.sampler.set_position(s.epoch(self.step), self.step % s.steps_per_epoch)
+        loader = DataLoader(EpochIndexed(self.train_set), batch_size=c.batch_size, sampler=self.sampler, num_workers=c.workers,
+                            collate_fn=collate, persistent_workers=False, pin_memory=self.device.type == "cuda")  # fmt: skip
+        status, message = "completed", ""
+        try:
+            batches = iter(loader)
+            window_start, window_samples = time.perf_counter(), 0
+            while self.step < s.total_steps:
+                if self.stop_requested:
+                    status = "interrupted"
+                    break
+                row = self._train_step(next(batches))
+                window_samples += c.batch_size * self.dist.world
+                if row is None and self.bad_in_a_row >= c.max_bad_steps:
+                    status = "diverged"
+                    message = (f"stopped: {self.bad_in_a_row} consecutive steps with a NaN/inf loss or gradient at step {self.step}"
+                               f" (none reached the weights; last good checkpoint: {self.run.file(LAST)})")  # fmt: skip
+                    break
+                self.step += 1
+                if row is not None and (self.step % c.log_every == 0 or self.step == s.total_steps):
+                    elapsed = time.perf_counter() - window_start
+                    row["samples_per_s"] = window_samples / max(elapsed, 1e-9)
+                    window_start, window_samples = time.perf_counter(), 0
+                    self.run.log(row)
+                    self.events.stepped(row)
+                last = self.step == s.total_steps
+                if s.is_epoch_end(self.step - 1) or last or (c.val_every and self.step % c.val_every == 0):
+                    self._validate()
+                if self.step % c.checkpoint_every == 0 or last:
+                    self._checkpoint()
+            if status == "interrupted":
+                self._checkpoint()
+                message = f"interrupted at step {self.step}; resume with: ninet train --resume {self.run.path}"
+        finally:
+            del loader
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+            if self.dist.is_main:
+                self.run.plot_curves()
+            self.run.close()
+        return TrainResult(self.run.path, status, self.step, s.total_steps, self.skipped, self.best_epe, self.last_val, message, info)
+
+    def _train_step(self, batch) -> dict[str, Any] | None:
+        """One optimiser step; None when the step was skipped (non-finite loss or gradient)."""
+        c, s = self.config, self.schedule
+        batch = batch.to(self.device)
+        lr = s.lr(self.step)
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
+        phase = s.phase(self.step)
+        self.net.train()
+        if c.freeze_bn:
+            _frozen_bn(self.net)
+        # BatchNorm statistics move in the forward pass: keep a copy so a bad step leaves no trace
+        buffers = [(b, b.detach().clone()) for b in self.model.buffers()]
+        left = batch.left.contiguous(memory_format=self.memory_format)
+        right = batch.right.contiguous(memory_format=self.memory_format)
+        with autocast(self.precision, self.device):
+            output = self.net(left, right)
+        terms = normal_only_loss(output, batch, self.loss_fn.weights) if phase == "normal" else self.loss_fn(output, batch)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss_ok = bool(torch.isfinite(terms.total))
+        grads_ok = False
+        if loss_ok:
+            (self.scaler.scale(terms.total) if self.scaler else terms.total).backward()
+            if self.scaler is not None:
+                self.scaler.unscale_(self.optimizer)
+            grads_ok = all(bool(torch.isfinite(p.grad).all()) for p in self.model.parameters() if p.grad is not None)
+        if not dist_utils.all_true(loss_ok and grads_ok, self.dist, self.device):
+            self.optimizer.zero_grad(set_to_none=True)
+            with torch.no_grad():
+                for buffer, saved in buffers:
+                    buffer.copy_(saved)
+            if self.scaler is not None:
+                self.scaler.update()  # lowers the scale after an overflow
+            self.skipped += 1
+            self.bad_in_a_row += 1
+            self.events.note(f"step {self.step + 1}: non-finite {'loss' if not loss_ok else 'gradient'}, skipped")
+            return None
+        if self.scaler is not None:
+            self.scaler.step(self.optimizer)
+            self.scaler.update()
+        else:
+            self.optimizer.step()
+        self.bad_in_a_row = 0
+        valid = batch.valid & (batch.disparity < c.max_disp)
+        loss = float(dist_utils.mean_across(terms.total.detach(), self.dist))
+        return {"step": self.step + 1, "epoch": s.epoch(self.step), "phase": phase, "loss": loss,
+                "epe": _batch_epe(output.disparity, batch.disparity, valid), "lr": lr, "skipped": self.skipped,
+                **{k: v for k, v in terms.terms.items() if "/" not in k}}  # fmt: skip
+
+    def _validate(self) -> None:
+        if self.dist.is_main:
+            self.model.eval()
+            accumulator = MetricAccumulator()
+            with torch.inference_mode(), autocast(self.precision, self.device):
+                for i in range(len(self.val_set)):
+                    sample = self.val_set[i]
+                    left = sample.left[None].to(self.device).contiguous(memory_format=self.memory_format)
+                    right = sample.right[None].to(self.device).contiguous(memory_format=self.memory_format)
+                    out = self.model(left, right)
+                    disparity = out.disparity.float()
+                    target, valid = sample.disparity[None].to(self.device), sample.valid[None].to(self.device)
+                    valid = valid & (target < self.config.max_disp)
+                    accumulator.update(disparity, target, valid)
+                    if i == 0:
+                        self._save_prediction(sample, out, disparity)
+            result = accumulator.compute()
+            row = {"step": self.step, "split": "val", **{k: result[k] for k in ("epe", "bad1", "bad3", "d1", "pixels")}}
+            self.last_val = row
+            self.run.log(row)
+            self.events.validated(row)
+            if row["epe"] is not None and (self.best_epe is None or row["epe"] < self.best_epe):
+                self.best_epe = row["epe"]
+                save_checkpoint(self.run.file(BEST), self.model, metrics=row, step=self.step, train=self.config.to_dict())
+        dist_utils.barrier(self.dist)
+
+    def _save_prediction(self, sample, out, disparity: torch.Tensor) -> None:
+        left = (sample.left.permute(1, 2, 0).numpy() * 255).round().astype("uint8")
+        pred = disparity[0, 0].cpu().numpy()
+        target, valid = sample.disparity[0].numpy(), sample.valid[0].numpy()
+        normals = out.normals[0].float().permute(1, 2, 0).cpu().numpy() if out.normals is not None else None
+        self.run.save_prediction(left, pred, normals, abs(pred - target), valid, float(self.config.max_disp))
+
+
+def train(config: TrainConfig, **kwargs: Any) -> TrainResult:
+    """Build a :class:`Trainer` and run it."""
+    trainer = Trainer(config, **kwargs)
+    try:
+        return trainer.fit()
+    finally:
+        dist_utils.shutdown(trainer.dist)

@@ -1,0 +1,369 @@
+"""The pictures people look at: coloured disparity, normals, error and confidence maps, mosaics, charts.
+
+Every function returns an RGB uint8 NumPy array of shape (H, W, 3) (drawn with NumPy + OpenCV, no
+matplotlib); :func:`save_png` writes one. Inputs are NumPy arrays (CPU torch tensors are accepted
+and converted); non-finite values count as invalid, and invalid pixels are exactly black.
+
+Example:
+    >>> import numpy as np
+    >>> d = np.tile(np.linspace(0, 64, 320, dtype=np.float32), (120, 1))
+    >>> colorize_disparity(d, max_disp=64).shape[:2] == (120 + scale_bar_height(320), 320)
+    True
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from itertools import pairwise
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ninet.errors import ShapeError
+from ninet.viz_plot import PALETTE, font_scale, nice_steps, plot_curves, put_text, text_size
+
+__all__ = [
+    "KITTI_ERROR_COLORS",
+    "KITTI_ERROR_THRESHOLDS",
+    "PALETTE",
+    "colorize_confidence",
+    "colorize_disparity",
+    "colorize_error",
+    "colorize_normals",
+    "label",
+    "plot_curves",
+    "prediction_panel",
+    "save_png",
+    "scale_bar_height",
+    "tile",
+]
+
+#: the upper bounds (px) of the error classes of the KITTI devkit's error image (``LC`` in
+#: ``io_disp.h``, there divided by 3 px); the last class is ≥ 48 px
+KITTI_ERROR_THRESHOLDS = np.array([0.1875, 0.375, 0.75, 1.5, 3.0, 6.0, 12.0, 24.0, 48.0])
+#: the devkit's ten RGB colours, dark blue (< 0.1875 px) … dark red (≥ 48 px); white/yellow split at 3 px
+KITTI_ERROR_COLORS = np.array(
+    [[49, 54, 149], [69, 117, 180], [116, 173, 209], [171, 217, 233], [224, 243, 248],
+     [254, 224, 144], [253, 174, 97], [244, 109, 67], [215, 48, 39], [165, 0, 38]], dtype=np.uint8,
+)  # fmt: skip
+
+
+def _array(value, name: str, shape: str) -> np.ndarray:
+    """``value`` as a NumPy array checked against ``"H W"`` or ``"H W 3"``."""
+    if hasattr(value, "detach"):  # a torch tensor
+        value = value.detach().cpu().numpy()
+    value = np.asarray(value)
+    want = shape.split()
+    if value.ndim != len(want) or (want[-1] == "3" and value.shape[-1] != 3) or 0 in value.shape:
+        raise ShapeError(f"{name}: expected shape ({shape}), got {value.shape}")
+    return value
+
+
+def _mask(values: np.ndarray, valid, name: str = "valid") -> np.ndarray:
+    """(H, W) bool: ``valid`` (None: all) and finite ``values`` (finite in every channel)."""
+    finite = np.isfinite(values) if values.ndim == 2 else np.isfinite(values).all(axis=-1)
+    if valid is None:
+        return finite
+    valid = _array(valid, name, "H W")
+    if valid.shape != values.shape[:2]:
+        raise ShapeError(f"{name}: expected shape {values.shape[:2]}, got {valid.shape}")
+    return finite & valid.astype(bool)
+
+
+def _colormap(u8: np.ndarray, colormap: int) -> np.ndarray:
+    """(H, W) uint8 → (H, W, 3) RGB uint8 through an OpenCV colour map (which returns BGR)."""
+    return cv2.cvtColor(cv2.applyColorMap(u8, colormap), cv2.COLOR_BGR2RGB)
+
+
+def _ramp_u8(values: np.ndarray, top: float) -> np.ndarray:
+    """0…top → 0…255 (rounded, clipped) as uint8; non-finite → 0."""
+    scaled = np.nan_to_num(values.astype(np.float64) / top, nan=0.0, posinf=1.0, neginf=0.0)
+    return np.round(np.clip(scaled, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
+def _bar_ticks(top: float, width: int, scale: float, unit: str) -> tuple[list[float], list[str]]:
+    """3–6 ticks 0, s, 2s, … ≤ top (s = 1/2/5·10^k) whose labels do not overlap at this width."""
+    chosen = None
+    for step in nice_steps(top):
+        count = int(np.floor(top / step + 1e-9)) + 1
+        if count > 6:
+            continue
+        if count < 3:
+            break
+        values = [i * step for i in range(count)]
+        decimals = max(0, -int(np.floor(np.log10(step) + 1e-9)))
+        labels = [f"{v:.{decimals}f}" for v in values]
+        labels[-1] += f" {unit}" if unit else ""
+        chosen = chosen or (values, labels)
+        spans = [_label_span(s, v / top * (width - 1), width, scale, unit) for v, s in zip(values, labels)]
+        if all(a[1] + 4 <= b[0] for a, b in pairwise(spans)):
+            return values, labels
+    return chosen  # the labels overlap even at 3 ticks (an image a few dozen pixels wide)
+
+
+def _label_span(text: str, x: float, width: int, scale: float, unit: str = "") -> tuple[int, int]:
+    """The columns [left, right) a tick label takes: its number centred at ``x`` (a trailing
+    `` unit`` hangs to the right), shifted to stay inside the image."""
+    w = text_size(text, scale)[0]
+    number = text[: -len(unit) - 1] if unit and text.endswith(" " + unit) else text
+    left = int(min(max(round(x - text_size(number, scale)[0] / 2), 0), max(width - w, 0)))
+    return left, left + w
+
+
+def _bar_layout(width: int) -> tuple[float, int, int, int, int]:
+    """(font scale, gap, gradient height, tick length, total height) of a scale bar this wide."""
+    scale = font_scale(width)
+    _, th, tb = text_size("0123456789", scale)
+    gap, grad, tick = max(3, th // 2), max(6, th), max(3, th // 3)
+    return scale, gap, grad, tick, gap + grad + tick + gap // 2 + th + tb + gap
+
+
+def scale_bar_height(width: int) -> int:
+    """The rows :func:`colorize_disparity` adds below an image ``width`` pixels wide for its scale bar."""
+    return _bar_layout(width)[-1]
+
+
+def _scale_bar(width: int, top: float, colormap: int, unit: str) -> np.ndarray:
+    """(scale_bar_height(width), width, 3) RGB: a 0…top colour gradient, tick marks and labels on white."""
+    scale, gap, grad, tick, height = _bar_layout(width)
+    bar = np.full((height, width, 3), 255, np.uint8)
+    ramp = np.round(np.linspace(0.0, 255.0, width)).astype(np.uint8)[None]
+    bar[gap : gap + grad] = _colormap(ramp, colormap)
+    values, labels = _bar_ticks(top, width, scale, unit)
+    _, th, _ = text_size("0", scale)
+    for v, s in zip(values, labels):
+        x = round(v / top * (width - 1))
+        cv2.line(bar, (x, gap + grad), (x, gap + grad + tick - 1), (0, 0, 0), max(1, round(scale)))
+        put_text(bar, s, _label_span(s, x, width, scale, unit)[0], gap + grad + tick + gap // 2 + th, scale)
+    return bar
+
+
+def colorize_disparity(
+    disparity, valid=None, max_disp: float | None = None, scale_bar: bool = True, unit: str = "px"
+) -> np.ndarray:
+    """Disparity in the turbo colour map (``cv2.COLORMAP_TURBO``): 0 dark blue … ``max_disp`` dark red.
+
+    Args:
+        disparity: (H, W) float, pixels. Values are clipped to [0, max_disp].
+        valid: (H, W) bool, or None for every finite pixel; invalid pixels are black (0, 0, 0).
+        max_disp: the top of the range in pixels; None is the 99th percentile of the valid values,
+            at least 1.
+        scale_bar: append a colour bar below the image: the image's width, 3–6 labelled ticks.
+        unit: written after the last tick label ("" for none).
+
+    Returns:
+        (H + scale_bar_height(W), W, 3) uint8 RGB with the bar, (H, W, 3) without. Pixel value d
+        gets turbo entry round(255·d / max_disp).
+    """
+    disparity = _array(disparity, "disparity", "H W")
+    mask = _mask(disparity, valid)
+    if max_disp is None:
+        max_disp = max(1.0, float(np.percentile(disparity[mask], 99))) if mask.any() else 1.0
+    if not max_disp > 0:
+        raise ValueError(f"max_disp: expected a positive number of pixels, got {max_disp}")
+    image = _colormap(_ramp_u8(disparity, max_disp), cv2.COLORMAP_TURBO)
+    image[~mask] = 0
+    if scale_bar:
+        image = np.concatenate((image, _scale_bar(image.shape[1], float(max_disp), cv2.COLORMAP_TURBO, unit)))
+    return image
+
+
+def colorize_normals(normals, valid=None) -> np.ndarray:
+    """A normal map: RGB = (n + 1) / 2 · 255, so R is x (right), G is y (down), B is z (towards the camera).
+
+    Args:
+        normals: (H, W, 3) float unit vectors (x, y, z) in ninet's convention (disparity-space
+            normals with z > 0, as :func:`ninet.data.normals.normals_from_disparity_np` returns);
+            components are clipped to [-1, 1].
+        valid: (H, W) bool, or None for every finite pixel; invalid pixels are black.
+
+    Returns:
+        (H, W, 3) uint8 RGB; a fronto-parallel surface (0, 0, 1) is (128, 128, 255).
+    """
+    normals = _array(normals, "normals", "H W 3")
+    mask = _mask(normals, valid)
+    n = np.clip(np.nan_to_num(normals.astype(np.float64)), -1.0, 1.0)
+    image = np.round((n + 1.0) * 127.5).astype(np.uint8)
+    image[~mask] = 0
+    return image
+
+
+def colorize_error(error, valid=None, max_error: float | None = None) -> np.ndarray:
+    """Absolute disparity error in the KITTI devkit's log colours (blue small … red large).
+
+    Args:
+        error: (H, W) float, |d_pred − d_gt| in pixels (the absolute value is taken).
+        valid: (H, W) bool ground-truth mask, or None for every finite pixel; invalid pixels are black.
+        max_error: None uses the devkit's classes as they are (:data:`KITTI_ERROR_THRESHOLDS`,
+            < 0.1875 px … ≥ 48 px); a number scales every threshold by max_error / 48 so that errors of
+            at least ``max_error`` pixels get the last (dark red) colour.
+
+    Returns:
+        (H, W, 3) uint8 RGB: a pixel with t_{i-1} ≤ error < t_i gets :data:`KITTI_ERROR_COLORS` [i].
+    """
+    error = _array(error, "error", "H W")
+    mask = _mask(error, valid)
+    thresholds = KITTI_ERROR_THRESHOLDS * (1.0 if max_error is None else float(max_error) / 48.0)
+    if max_error is not None and not max_error > 0:
+        raise ValueError(f"max_error: expected a positive number of pixels, got {max_error}")
+    classes = np.searchsorted(thresholds, np.abs(np.nan_to_num(error.astype(np.float64))), side="right")
+    image = KITTI_ERROR_COLORS[classes]
+    image[~mask] = 0
+    return image
+
+
+def colorize_confidence(confidence, valid=None, colormap: str = "inferno") -> np.ndarray:
+    """Confidence in [0, 1] (clipped) in ``cv2.COLORMAP_INFERNO`` (black-purple … yellow) or grey.
+
+    Args:
+        confidence: (H, W) float, 0 (none) … 1 (certain).
+        valid: (H, W) bool, or None for every finite pixel; invalid pixels are black.
+        colormap: ``"inferno"`` or ``"grey"`` (value c → grey level round(255·c)).
+
+    Returns:
+        (H, W, 3) uint8 RGB.
+    """
+    confidence = _array(confidence, "confidence", "H W")
+    mask = _mask(confidence, valid)
+    u8 = _ramp_u8(confidence, 1.0)
+    if colormap == "inferno":
+        image = _colormap(u8, cv2.COLORMAP_INFERNO)
+    elif colormap in ("grey", "gray"):
+        image = np.repeat(u8[..., None], 3, axis=2)
+    else:
+        raise ValueError(f"unknown colormap '{colormap}'; known colormaps: inferno, grey")
+    image[~mask] = 0
+    return image
+
+
+def _rgb(image, name: str = "image") -> np.ndarray:
+    """(H, W, 3) uint8 from an RGB or (H, W) greyscale uint8 image."""
+    image = np.asarray(image.detach().cpu().numpy() if hasattr(image, "detach") else image)
+    if image.dtype != np.uint8:
+        raise ShapeError(f"{name}: expected uint8, got {image.dtype}")
+    if image.ndim == 2:
+        image = np.repeat(image[..., None], 3, axis=2)
+    return _array(image, name, "H W 3")
+
+
+def label(image, text: str) -> np.ndarray:
+    """``image`` with a white title strip above it, ``text`` in black, the font scaled to the width.
+
+    Args:
+        image: (H, W, 3) uint8 RGB or (H, W) uint8 grey.
+        text: one line (clipped at the right edge if it is wider than the image).
+
+    Returns:
+        (H + strip, W, 3) uint8 RGB, strip = text height + margins (≥ 15 px).
+    """
+    image = _rgb(image)
+    scale = font_scale(image.shape[1])
+    _, th, tb = text_size("Ag", scale)
+    margin = max(3, th // 3)
+    strip = np.full((th + tb + 2 * margin, image.shape[1], 3), 255, np.uint8)
+    put_text(strip, text, margin, margin + th, scale)
+    return np.concatenate((strip, image))
+
+
+def tile(
+    images: Sequence,
+    columns: int = 2,
+    labels: Sequence[str | None] | None = None,
+    pad: int = 4,
+    width: int | None = None,
+) -> np.ndarray:
+    """A mosaic, row by row, of images resized to one width (aspect kept), on white.
+
+    Args:
+        images: (H_i, W_i, 3) uint8 RGB (or (H_i, W_i) grey) images of any sizes.
+        columns: images per row (fewer if there are fewer images).
+        labels: one title per image (None or "" for none), drawn by :func:`label` after resizing.
+        pad: white pixels between cells and around the border.
+        width: the common cell width; None is the widest image's width. Each image becomes
+            (round(H_i · width / W_i), width).
+
+    Returns:
+        (Σ_rows max cell height + (rows + 1)·pad, columns·width + (columns + 1)·pad, 3) uint8 RGB;
+        a cell shorter than its row's tallest sits at the top.
+    """
+    images = [_rgb(im, f"images[{i}]") for i, im in enumerate(images)]
+    if not images:
+        raise ValueError("images: expected at least one image")
+    if labels is not None and len(labels) != len(images):
+        raise ValueError(f"labels: expected {len(images)} labels, got {len(labels)}")
+    if columns < 1 or pad < 0:
+        raise ValueError(f"columns must be ≥ 1 and pad ≥ 0, got columns={columns}, pad={pad}")
+    width = int(width or max(im.shape[1] for im in images))
+    cells = []
+    for i, im in enumerate(images):
+        h, w = im.shape[:2]
+        if w != width:
+            size = (width, max(1, round(h * width / w)))
+            im = cv2.resize(im, size, interpolation=cv2.INTER_AREA if w > width else cv2.INTER_LINEAR)
+        cells.append(label(im, labels[i]) if labels is not None and labels[i] else im)
+    columns = min(columns, len(cells))
+    rows = [cells[i : i + columns] for i in range(0, len(cells), columns)]
+    heights = [max(c.shape[0] for c in row) for row in rows]
+    out = np.full((sum(heights) + (len(rows) + 1) * pad, columns * width + (columns + 1) * pad, 3), 255, np.uint8)
+    top = pad
+    for row, height in zip(rows, heights):
+        for j, cell in enumerate(row):
+            left = pad + j * (width + pad)
+            out[top : top + cell.shape[0], left : left + width] = cell
+        top += height + pad
+    return out
+
+
+def save_png(path, image) -> Path:
+    """Write an RGB (H, W, 3) or grey (H, W) uint8 image as PNG, creating parent folders.
+
+    Returns:
+        the path written, as a :class:`~pathlib.Path`.
+
+    Raises:
+        OSError: if OpenCV cannot write the file.
+    """
+    path = Path(path)
+    image = _rgb(image)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):
+        raise OSError(f"{path}: could not write the image (is the extension .png?)")
+    return path
+
+
+def prediction_panel(
+    left, disparity, normals=None, error=None, valid=None, max_disp: float | None = None
+) -> np.ndarray:
+    """The standard validation picture: a two-column labelled mosaic of the inputs and predictions.
+
+    Args:
+        left: (H, W, 3) uint8 RGB left image.
+        disparity: (H, W) float predicted disparity, pixels; shown with its scale bar.
+        normals: (H, W, 3) float predicted unit normals, or None to leave the cell out.
+        error: (H, W) float |prediction − ground truth| in pixels, or None to leave the cell out.
+        valid: (H, W) bool ground-truth mask for the error map (the predictions are dense).
+        max_disp: the disparity colour range in pixels (None: see :func:`colorize_disparity`).
+
+    Returns:
+        uint8 RGB (see :func:`tile`): left | disparity, then normals | error where given.
+    """
+    left = _rgb(left, "left")
+    disparity = _array(disparity, "disparity", "H W")
+    if disparity.shape != left.shape[:2]:
+        raise ShapeError(f"disparity: expected shape {left.shape[:2]} (the left image's), got {disparity.shape}")
+    cells = [left, colorize_disparity(disparity, max_disp=max_disp)]
+    names = ["left", "disparity"]
+    if normals is not None:
+        normals = _array(normals, "normals", "H W 3")
+        if normals.shape[:2] != left.shape[:2]:
+            raise ShapeError(f"normals: expected shape {(*left.shape[:2], 3)}, got {normals.shape}")
+        cells.append(colorize_normals(normals))
+        names.append("normals (RGB = xyz)")
+    if error is not None:
+        error = _array(error, "error", "H W")
+        if error.shape != left.shape[:2]:
+            raise ShapeError(f"error: expected shape {left.shape[:2]}, got {error.shape}")
+        cells.append(colorize_error(error, valid))
+        names.append("error (KITTI colours)")
+    return tile(cells, columns=2, labels=names)
