@@ -8,7 +8,7 @@ import sys
 import typer
 
 from ninet.errors import NinetError
-from ninet_cli import data, info, pseudo_normals, synth, train, variants
+from ninet_cli import data, finetune, info, pseudo_normals, synth, train, variants
 from ninet_cli._util import err_console
 
 app = typer.Typer(
@@ -23,6 +23,7 @@ app.command("info")(info.info_command)
 app.add_typer(data.app, name="data")
 app.command("synth")(synth.synth_command)
 app.command("train")(train.train_command)
+app.command("finetune")(finetune.finetune_command)
 app.command("pseudo-normals")(pseudo_normals.pseudo_normals_command)
 
 

@@ -46,10 +46,15 @@ class ProgressEvents:
         self.progress.console.print(f"[yellow]{text}[/]")
 
 
-def run_training(config: TrainConfig, run_path: Path | None = None, resume: bool = False) -> int:
-    columns = (TextColumn("training"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[stats]}"),
+def training_progress(label: str = "training") -> Progress:
+    """The progress bar of a training run: steps, loss/EPE/lr/samples-per-s, elapsed, ETA."""
+    columns = (TextColumn(label), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[stats]}"),
                TimeElapsedColumn(), TimeRemainingColumn())  # fmt: skip
-    with Progress(*columns, console=err_console) as progress:
+    return Progress(*columns, console=err_console)
+
+
+def run_training(config: TrainConfig, run_path: Path | None = None, resume: bool = False) -> int:
+    with training_progress() as progress:
         result = train(config, run_path=run_path, resume=resume, events=ProgressEvents(progress), handle_signals=True)
     if result.status == "diverged":
         err_console.print(f"[bold red]error:[/] {result.message}")

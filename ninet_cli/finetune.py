@@ -1,0 +1,47 @@
+"""``ninet finetune``: the paper's KITTI protocol, mixed 2012+2015 then per dataset, lr 1e-5."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.table import Table
+
+from ninet.train.finetune import finetune
+from ninet_cli._util import console
+from ninet_cli.synth import parse_size
+from ninet_cli.train import ProgressEvents, training_progress
+
+
+def finetune_command(
+    from_: Annotated[Path, typer.Option("--from", help="Checkpoint to start from (e.g. SceneFlow-trained).")],
+    kitti2012: Annotated[Optional[str], typer.Option(help="KITTI 2012 root.")] = None,
+    kitti2015: Annotated[Optional[str], typer.Option(help="KITTI 2015 root.")] = None,
+    normals: Annotated[Optional[str], typer.Option(help="Pseudo-normal cache (ninet pseudo-normals -o DIR).")] = None,
+    epochs: Annotated[Optional[float], typer.Option(help="Epochs per stage (paper: 200).")] = None,
+    steps: Annotated[Optional[int], typer.Option(help="Steps per stage (wins over --epochs).")] = None,
+    batch_size: Annotated[Optional[int], typer.Option(help="Batch size.")] = None,
+    crop: Annotated[Optional[str], typer.Option(help="Random crop HxW (default 320x768).")] = None,
+    precision: Annotated[str, typer.Option(help="auto | fp32 | bf16 | fp16.")] = "auto",
+    device: Annotated[str, typer.Option(help="auto | cpu | cuda.")] = "auto",
+    freeze_bn: Annotated[bool, typer.Option(help="Keep BatchNorm statistics fixed (small batches).")] = False,
+    out: Annotated[str, typer.Option(help="Folder of runs.")] = "runs",
+    name: Annotated[str, typer.Option(help="Run name.")] = "finetune",
+) -> int:
+    """Fine-tune on KITTI: D1-all and EPE on the held-out split after each stage; each stage's best kept."""
+    with training_progress("fine-tuning") as progress:
+        results = finetune(
+            from_, kitti2012, kitti2015, out=out, name=name, normals=normals, events=ProgressEvents(progress),
+            epochs=epochs, steps=steps, batch_size=batch_size, crop=parse_size(crop) if crop else None,
+            precision=precision, device=device, freeze_bn=freeze_bn,
+        )  # fmt: skip
+    table = Table(title=f"KITTI fine-tuning ({out}/{name})")
+    for column in ("stage", "steps", "val D1-all %", "val EPE px", "checkpoint"):
+        table.add_column(column)
+    fmt = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
+    for r in results:
+        v = r.validation or {}
+        table.add_row(r.stage, str(r.result.step), fmt(v.get("d1")), fmt(v.get("epe")), str(r.checkpoint))
+    console.print(table)
+    return 0 if all(r.result.status == "completed" for r in results) else 1

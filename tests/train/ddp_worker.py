@@ -1,0 +1,58 @@
+"""One rank of a torchrun job for tests/train/test_distributed.py (gloo on CPU).
+
+    python -m torch.distributed.run --nproc_per_node 2 tests/train/ddp_worker.py OUT CONFIG_JSON
+
+Trains ``TrainConfig(**json.loads(CONFIG_JSON))`` with the real :class:`~ninet.train.Trainer`
+(which joins the process group from torchrun's environment), then writes, outside the run folder:
+
+* ``OUT/rank{R}.safetensors``: this rank's final ``model.state_dict()``;
+* ``OUT/rank{R}.json``: how the run ended, the run folder this rank used, and the
+  ``(epoch, index)`` items this rank's data loader fetched, in order.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import torch
+from safetensors.torch import save_file
+
+torch.set_num_threads(1)
+
+import ninet.train.trainer as trainer_module  # noqa: E402
+from ninet.train import TrainConfig  # noqa: E402
+from ninet.train.sampler import EpochIndexed  # noqa: E402
+
+FETCHED: list[list[int]] = []
+
+
+class RecordingEpochIndexed(EpochIndexed):
+    """EpochIndexed that remembers which items were fetched (workers=0: same process)."""
+
+    def __getitem__(self, item):
+        FETCHED.append([int(item[0]), int(item[1])])
+        return super().__getitem__(item)
+
+
+def main() -> int:
+    out, config = Path(sys.argv[1]), TrainConfig(**json.loads(sys.argv[2]))
+    rank = int(os.environ["RANK"])
+    trainer_module.EpochIndexed = RecordingEpochIndexed
+    trainer = trainer_module.Trainer(config)
+    try:
+        result = trainer.fit()
+        state = {k: v.detach().cpu().contiguous() for k, v in trainer.model.state_dict().items()}
+        save_file(state, str(out / f"rank{rank}.safetensors"))
+        report = {"rank": rank, "world": trainer.dist.world, "status": result.status, "step": result.step,
+                  "run_dir": str(trainer.run.path), "writer": trainer.run.writer, "fetched": FETCHED}  # fmt: skip
+        (out / f"rank{rank}.json").write_text(json.dumps(report))
+    finally:
+        trainer_module.dist_utils.shutdown(trainer.dist)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
