@@ -20,7 +20,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ninet.errors import ShapeError
+from ninet.errors import DataError, ShapeError
 from ninet.viz_plot import PALETTE, font_scale, nice_steps, plot_curves, put_text, text_size
 
 __all__ = [
@@ -321,15 +321,17 @@ def save_png(path, image) -> Path:
     Returns:
         the path written, as a :class:`~pathlib.Path`.
 
+    Written atomically (temporary file, then rename).
+
     Raises:
-        OSError: if OpenCV cannot write the file.
+        DataError: if the file cannot be written.
     """
-    path = Path(path)
-    image = _rgb(image)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):
-        raise OSError(f"{path}: could not write the image (is the extension .png?)")
-    return path
+    from ninet.io._files import write_bytes
+
+    ok, encoded = cv2.imencode(".png", cv2.cvtColor(_rgb(image), cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise DataError(f"{path}: could not encode the image as PNG")
+    return write_bytes(path, encoded.tobytes())
 
 
 def prediction_panel(

@@ -8,7 +8,7 @@ import sys
 import typer
 
 from ninet.errors import NinetError
-from ninet_cli import data, finetune, info, pseudo_normals, synth, train, variants
+from ninet_cli import data, demo, finetune, infer, info, pointcloud, pseudo_normals, synth, train, variants
 from ninet_cli._util import err_console
 
 app = typer.Typer(
@@ -24,6 +24,9 @@ app.add_typer(data.app, name="data")
 app.command("synth")(synth.synth_command)
 app.command("train")(train.train_command)
 app.command("finetune")(finetune.finetune_command)
+app.command("infer")(infer.infer_command)
+app.command("demo")(demo.demo_command)
+app.command("pointcloud")(pointcloud.pointcloud_command)
 app.command("pseudo-normals")(pseudo_normals.pseudo_normals_command)
 
 

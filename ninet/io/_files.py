@@ -105,15 +105,22 @@ def describe_image(image: np.ndarray) -> str:
 
 
 def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path``, creating parent folders.
+    """Write ``data`` to ``path`` atomically (a temporary file in the same folder, then a rename),
+    creating parent folders: a reader never sees a half-written file, and a failed write leaves the
+    previous file as it was.
 
     Raises:
         DataError: the file cannot be written (permissions, not a folder, disk full, …).
     """
     path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_bytes(data)
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
     except OSError as error:
         raise DataError(f"{path}: cannot write: {error.strerror or error}") from error
+    finally:
+        if tmp.exists():
+            tmp.unlink()
     return path

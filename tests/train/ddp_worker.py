@@ -6,8 +6,9 @@ Trains ``TrainConfig(**json.loads(CONFIG_JSON))`` with the real :class:`~ninet.t
 (which joins the process group from torchrun's environment), then writes, outside the run folder:
 
 * ``OUT/rank{R}.safetensors``: this rank's final ``model.state_dict()``;
-* ``OUT/rank{R}.json``: how the run ended, the run folder this rank used, and the
-  ``(epoch, index)`` items this rank's data loader fetched, in order.
+* ``OUT/rank{R}.json``: how the run ended, the run folder this rank used, the
+  ``(epoch, index)`` items this rank's data loader fetched, in order, and what the cross-rank
+  helpers of :mod:`ninet.train.distributed` answered.
 """
 
 from __future__ import annotations
@@ -20,11 +21,10 @@ from pathlib import Path
 import torch
 from safetensors.torch import save_file
 
-torch.set_num_threads(1)
-
-import ninet.train.trainer as trainer_module  # noqa: E402
-from ninet.train import TrainConfig  # noqa: E402
-from ninet.train.sampler import EpochIndexed  # noqa: E402
+import ninet.train.trainer as trainer_module
+from ninet.train import TrainConfig
+from ninet.train import distributed as dist_utils
+from ninet.train.sampler import EpochIndexed
 
 FETCHED: list[list[int]] = []
 
@@ -40,6 +40,7 @@ class RecordingEpochIndexed(EpochIndexed):
 def main() -> int:
     out, config = Path(sys.argv[1]), TrainConfig(**json.loads(sys.argv[2]))
     rank = int(os.environ["RANK"])
+    torch.set_num_threads(1)
     trainer_module.EpochIndexed = RecordingEpochIndexed
     trainer = trainer_module.Trainer(config)
     try:
@@ -48,9 +49,15 @@ def main() -> int:
         save_file(state, str(out / f"rank{rank}.safetensors"))
         report = {"rank": rank, "world": trainer.dist.world, "status": result.status, "step": result.step,
                   "run_dir": str(trainer.run.path), "writer": trainer.run.writer, "fetched": FETCHED}  # fmt: skip
+        # the cross-rank helpers of ninet.train.distributed, with a different answer on each rank
+        d, device = trainer.dist, trainer.device
+        report["helpers"] = {"all_true": dist_utils.all_true(rank == 1, d, device),
+                             "any_true": dist_utils.any_true(rank == 1, d, device),
+                             "mean": float(dist_utils.mean_across(torch.tensor(float(rank)), d)),
+                             "broadcast": dist_utils.broadcast_object({"from": rank}, d)}  # fmt: skip
         (out / f"rank{rank}.json").write_text(json.dumps(report))
     finally:
-        trainer_module.dist_utils.shutdown(trainer.dist)
+        dist_utils.shutdown(trainer.dist)
     return 0
 
 

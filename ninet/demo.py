@@ -1,0 +1,63 @@
+"""The one-command demo: a synthetic pair with exact ground truth → disparity, normals, point cloud, preview.
+
+The pair is rendered on the spot (procedural textures only, no third-party images), so the demo needs
+no download and can report its own error against exact ground truth.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+DEMO_SEED = 2026
+DEMO_SIZE = (320, 640)
+#: the demo's virtual camera: focal length (px) and baseline (m)
+DEMO_FOCAL, DEMO_BASELINE = 512.0, 0.2
+
+
+def run_demo(out: str | Path = "demo", checkpoint: str | Path | None = None, device: str = "auto",
+             precision: str = "auto") -> dict[str, Any]:  # fmt: skip
+    """Render the demo pair, infer, build and render the point cloud; returns paths, metrics and timings."""
+    from ninet import io, viz
+    from ninet.data.synthetic import SynthConfig, render_scene
+    from ninet.geometry import Intrinsics
+    from ninet.inference import Predictor, write_prediction
+    from ninet.metrics import summarize
+    from ninet.pointcloud import build_point_cloud, summary, write_point_cloud
+    from ninet.render import render_point_cloud
+
+    out = Path(out)
+    timings: dict[str, float] = {}
+    start = time.perf_counter()
+    scene = render_scene(DEMO_SEED, SynthConfig.for_size(*DEMO_SIZE))
+    paths = {"left.png": io.write_image(out / "left.png", scene["left"]), "right.png": io.write_image(out / "right.png", scene["right"])}
+    timings["render_pair_s"] = time.perf_counter() - start
+
+    start = time.perf_counter()
+    predictor = Predictor(checkpoint, device=device, precision=precision)
+    timings["load_model_s"] = time.perf_counter() - start
+    prediction = predictor.predict(scene["left"], scene["right"])
+    timings["network_s"] = prediction.seconds
+    paths.update(write_prediction(out, prediction, scene["left"]))
+
+    import torch
+
+    metrics = summarize(torch.from_numpy(prediction.disparity)[None, None], torch.from_numpy(scene["disparity"])[None, None],
+                        torch.ones(1, 1, *DEMO_SIZE, dtype=torch.bool))  # fmt: skip
+    error = np.abs(prediction.disparity - scene["disparity"])
+    panel = viz.prediction_panel(scene["left"], prediction.disparity, normals=prediction.normals, error=error, max_disp=192)
+    paths["panel.png"] = viz.save_png(out / "panel.png", panel)
+
+    start = time.perf_counter()
+    h, w = DEMO_SIZE
+    intrinsics = Intrinsics.from_values(DEMO_FOCAL, DEMO_FOCAL, w / 2, h / 2, DEMO_BASELINE)
+    cloud = build_point_cloud(prediction.disparity, intrinsics, image=scene["left"], normals=prediction.normals,
+                              confidence=prediction.confidence)  # fmt: skip
+    paths["cloud.ply"] = write_point_cloud(out / "cloud.ply", cloud)
+    paths["preview.png"] = render_point_cloud(cloud, out / "preview.png")
+    timings["point_cloud_s"] = time.perf_counter() - start
+    return {"paths": {k: str(v) for k, v in paths.items()}, "metrics": metrics, "cloud": summary(cloud), "timings": timings,
+            "model": predictor.source, "device": str(predictor.device), "precision": predictor.precision}  # fmt: skip

@@ -1,0 +1,1 @@
+"""The bundled default model (``default.safetensors``, lite arl-ndp) and its model card (``MODEL_CARD.md``)."""
