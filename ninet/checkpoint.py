@@ -187,3 +187,14 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu", **over
     model = NINet(config)
     load_weights(model, path, device)
     return model.to(device).eval(), meta
+
+
+def export_checkpoint(source: str | Path, target: str | Path, dtype: torch.dtype = torch.float16, **info: Any) -> Path:
+    """Copy a checkpoint with its floating-point tensors stored as ``dtype`` (half the size in fp16),
+    keeping its metadata and adding ``info``; loading casts back to the model's float32."""
+    meta = read_metadata(source)
+    tensors = {k: (v.to(dtype) if v.is_floating_point() else v) for k, v in read_tensors(source).items()}
+    meta = {**meta, **info, "stored_dtype": str(dtype).replace("torch.", "")}
+    target = Path(target)
+    atomic_write(target, lambda tmp: save_file(tensors, str(tmp), metadata={METADATA_KEY: json.dumps(meta)}))
+    return target

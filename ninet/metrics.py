@@ -77,7 +77,8 @@ def disparity_errors(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tens
     for key, tau in BAD_THRESHOLDS.items():
         out[key] = count(err > tau)
     magnitude = torch.where(valid, target.abs(), torch.ones((), dtype=dtype, device=pred.device))
-    out["d1"] = count((err > D1_ABS_THRESHOLD) & (err / magnitude > D1_REL_THRESHOLD))
+    # the devkit compares the float ratio with a double 0.05: an exact 5 % (in float) is an outlier
+    out["d1"] = count((err > D1_ABS_THRESHOLD) & ((err / magnitude).double() > D1_REL_THRESHOLD))
     return out
 
 

@@ -9,6 +9,7 @@ import typer
 
 from ninet.errors import NinetError
 from ninet_cli import data, demo, finetune, infer, info, pointcloud, pseudo_normals, synth, train, variants
+from ninet_cli import eval as eval_cli
 from ninet_cli._util import err_console
 
 app = typer.Typer(
@@ -26,6 +27,7 @@ app.command("train")(train.train_command)
 app.command("finetune")(finetune.finetune_command)
 app.command("infer")(infer.infer_command)
 app.command("demo")(demo.demo_command)
+app.command("eval")(eval_cli.eval_command)
 app.command("pointcloud")(pointcloud.pointcloud_command)
 app.command("pseudo-normals")(pseudo_normals.pseudo_normals_command)
 

@@ -123,3 +123,19 @@ def test_training_state_round_trip(tmp_path):
         assert torch.equal(fresh.state_dict()["state"][0][key], optimizer.state_dict()["state"][0][key])
     with pytest.raises(CheckpointError, match="not a ninet training-state"):
         load_training_state(ninet.save_checkpoint(tmp_path / "m.safetensors", ninet.create_model("baseline")))
+
+
+def test_fp16_export_halves_the_size_and_loads_into_fp32(saved, tmp_path):
+    from ninet.checkpoint import export_checkpoint
+
+    model, path = saved
+    small = export_checkpoint(path, tmp_path / "small.safetensors", card="x")
+    assert small.stat().st_size < 0.55 * path.stat().st_size
+    loaded, meta = ninet.load_checkpoint(small)
+    assert meta["stored_dtype"] == "float16" and meta["card"] == "x" and meta["variant"] == "arl-ndp"
+    p = next(iter(loaded.parameters()))
+    assert p.dtype == torch.float32
+    for key, value in loaded.state_dict().items():
+        original = model.state_dict()[key]
+        if original.is_floating_point():
+            torch.testing.assert_close(value, original.half().float())

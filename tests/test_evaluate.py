@@ -200,14 +200,6 @@ def test_no_checkpoint_and_no_bundled_default(monkeypatch, fixtures):
         evaluate(f"sceneflow:{fixtures / 'flyingthings3d'}")
 
 
-def test_default_checkpoint_is_used_when_bundled(monkeypatch, fixtures, tiny_checkpoint):
-    module = types.ModuleType("ninet.inference")
-    module.default_checkpoint = lambda: tiny_checkpoint
-    monkeypatch.setitem(sys.modules, "ninet.inference", module)
-    r = evaluate(f"middlebury:{fixtures / 'middlebury2001_2003' / 'tsukuba'}")
-    assert str(tiny_checkpoint) in r.checkpoint and finite(r.epe)
-
-
 # -- the CLI -------------------------------------------------------------------------------------
 
 
@@ -277,8 +269,12 @@ def test_several_specs_each_on_its_natural_split(fixtures):
     assert r.normal_source == "disparity" and finite(r.totals["all"]["normal_mean"])
 
 
-def test_network_normals_are_scored_where_the_variant_has_them(fixtures, tmp_path):
+def test_bundled_default_checkpoint_and_network_normals(monkeypatch, fixtures, tmp_path):
     path = ninet.save_checkpoint(tmp_path / "r.safetensors", ninet.create_model("r", width=0.125))
-    r = evaluate(f"middlebury:{fixtures / 'middlebury2001_2003' / 'tsukuba'}", checkpoint=path)
-    assert r.normal_source == "network" and "variant r" in r.checkpoint
+    module = types.ModuleType("ninet.inference")
+    module.default_checkpoint = lambda: path  # what a bundled default would return
+    monkeypatch.setitem(sys.modules, "ninet.inference", module)
+    r = evaluate(f"middlebury:{fixtures / 'middlebury2001_2003' / 'tsukuba'}")  # no checkpoint given
+    assert str(path) in r.checkpoint and "variant r" in r.checkpoint and finite(r.epe)
+    assert r.normal_source == "network"  # variant r has the normal branch
     assert 0 <= r.totals["all"]["normal_median"] <= 180 and r.totals["all"]["normal_pixels"] > 0

@@ -20,11 +20,12 @@ def _map(values, dtype=torch.float32) -> torch.Tensor:
 
 
 def _kitti_devkit_d1(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> int:
-    """Literally the KITTI 2015 devkit (``float``): d_err > ABS_THRESH && d_err / d_mag > REL_THRESH."""
+    """Literally the KITTI 2015 devkit: float errors, ``d_err > ABS_THRESH && d_err / d_mag > REL_THRESH`` with the
+    thresholds ``#define``d as double literals (3.0, 0.05), so the float ratio is compared in double."""
     d_err = np.abs(gt.astype(np.float32) - pred.astype(np.float32))
     d_mag = np.abs(gt.astype(np.float32))
     with np.errstate(divide="ignore", invalid="ignore"):
-        outlier = (d_err > np.float32(3.0)) & (d_err / d_mag > np.float32(0.05))
+        outlier = (d_err > 3.0) & ((d_err / d_mag).astype(np.float64) > 0.05)
     return int((outlier & valid).sum())
 
 
@@ -36,8 +37,9 @@ def test_hand_made_map():
     assert m["bad2"] == pytest.approx(100 * 4 / 6)  # exactly 2 px is not > 2
     assert m["bad3"] == pytest.approx(100 * 3 / 6)  # exactly 3 px is not > 3
     assert m["bad4"] == pytest.approx(100 * 2 / 6)  # exactly 4 px is not > 4
-    # D1: 5 px at 100 is exactly 5 % (not >); 4.5 px at 80 is 5.6 %; 4 px at 4 is 100 %; 3 px at 50: not > 3
-    assert m["d1"] == pytest.approx(100 * 2 / 6)
+    # D1: 5 px at 100 is 0.05 in float, which the devkit's double 0.05 counts as >; 4.5 px at 80 is 5.6 %;
+    # 4 px at 4 is 100 %; 3 px at 50: not > 3
+    assert m["d1"] == pytest.approx(100 * 3 / 6)
     assert m["pixels"] == 6 and m["images"] == 1
 
 
@@ -49,7 +51,7 @@ def test_disparity_errors_are_per_image_sums():
     assert all(v.shape == (2,) for v in e.values())
     assert e["count"].tolist() == [6, 6]
     assert e["abs_err_sum"].tolist() == [19.0, 0.0] and e["sq_err_sum"].tolist() == [74.5, 0.0]
-    assert [e[k].tolist() for k in ("bad1", "bad2", "bad3", "bad4", "d1")] == [[5, 0], [4, 0], [3, 0], [2, 0], [2, 0]]
+    assert [e[k].tolist() for k in ("bad1", "bad2", "bad3", "bad4", "d1")] == [[5, 0], [4, 0], [3, 0], [2, 0], [3, 0]]
     assert e["count"].dtype == torch.int64 and e["abs_err_sum"].dtype == torch.float64
 
 
@@ -82,7 +84,7 @@ def test_d1_matches_the_kitti_devkit_rule_on_random_maps():
     )
     assert (
         boundary["d1"].item()
-        == 3
+        == 5  # all but the exactly-3-px one: a float 5 % ratio exceeds the devkit's double 0.05
         == _kitti_devkit_d1(pred[:1, :, :1, :6], gt[:1, :, :1, :6], np.ones((1, 1, 1, 6), bool))
     )
     assert boundary["bad3"].item() == 5  # all but the exactly-3-px one
