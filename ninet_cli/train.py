@@ -13,7 +13,8 @@ from ninet.errors import ConfigError
 from ninet.registry import DEFAULT_VARIANT, get_config
 from ninet.train.config import TrainConfig
 from ninet.train.run_dir import CONFIG
-from ninet.train.trainer import train
+from ninet.train import distributed as dist_utils
+from ninet.train.trainer import Trainer
 from ninet_cli._util import console, err_console
 from ninet_cli.synth import parse_size
 
@@ -54,8 +55,14 @@ def training_progress(label: str = "training") -> Progress:
 
 
 def run_training(config: TrainConfig, run_path: Path | None = None, resume: bool = False) -> int:
-    with training_progress() as progress:
-        result = train(config, run_path=run_path, resume=resume, events=ProgressEvents(progress), handle_signals=True)
+    progress = training_progress()
+    # built before the bar is drawn, so a bad argument is one clean error line
+    trainer = Trainer(config, run_path=run_path, resume=resume, events=ProgressEvents(progress), handle_signals=True)
+    try:
+        with progress:
+            result = trainer.fit()
+    finally:
+        dist_utils.shutdown(trainer.dist)
     if result.status == "diverged":
         err_console.print(f"[bold red]error:[/] {result.message}")
         return 1
@@ -84,6 +91,7 @@ def train_command(
     preset: Annotated[Optional[str], typer.Option(help="'sceneflow': the paper's schedule (§4.3).")] = None,
     freeze_bn: Annotated[bool, typer.Option(help="Keep BatchNorm statistics fixed.")] = False,
     checkpoint_every: Annotated[int, typer.Option(help="Steps between checkpoints.")] = 100,
+    log_every: Annotated[int, typer.Option(help="Steps between metrics.jsonl rows.", min=1)] = 10,
     val_every: Annotated[int, typer.Option(help="Steps between validations (0: epoch ends only).")] = 0,
     out: Annotated[str, typer.Option(help="Folder of runs.")] = "runs",
     name: Annotated[Optional[str], typer.Option(help="Run name (default VARIANT-TIME).")] = None,
@@ -102,6 +110,6 @@ def train_command(
     config = TrainConfig.with_preset(
         preset, variant=variant, width=width, data=data, val=val, epochs=epochs, steps=steps, batch_size=batch_size,
         crop=crop_hw, lr=lr, precision=precision, device=device, workers=workers, seed=seed, freeze_bn=freeze_bn,
-        checkpoint_every=checkpoint_every, val_every=val_every, out=out, name=name,
+        checkpoint_every=checkpoint_every, log_every=log_every, val_every=val_every, out=out, name=name,
     )  # fmt: skip
     return run_training(config)

@@ -24,6 +24,8 @@ def test_wheel_in_fresh_venv_finds_variants(tmp_path):
 
     names = zipfile.ZipFile(wheel).namelist()
     assert {f"ninet/variants/{v}.toml" for v in VARIANTS} <= set(names)
+    bundled = {f"ninet/weights/{p.name}" for p in (ROOT / "ninet" / "weights").iterdir() if p.suffix in (".safetensors", ".md")}
+    assert bundled <= set(names), f"bundled files missing from the wheel: {sorted(bundled - set(names))}"
     sources = {str(p.relative_to(ROOT)) for package in ("ninet", "ninet_cli") for p in (ROOT / package).rglob("*.py")}
     assert sources <= set(names), f"modules missing from the wheel: {sorted(sources - set(names))}"
 

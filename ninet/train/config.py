@@ -107,7 +107,9 @@ class TrainConfig:
         return dataclasses.asdict(self)
 
     def save(self, path: Path, **extra: Any) -> None:
-        path.write_text(json.dumps({"train": self.to_dict(), **extra}, indent=2, default=str))
+        from ninet.io._files import write_bytes
+
+        write_bytes(path, json.dumps({"train": self.to_dict(), **extra}, indent=2, default=str).encode())
 
     @classmethod
     def load(cls, path: Path) -> "TrainConfig":

@@ -37,6 +37,9 @@ class RunDir:
         """An existing run (for --resume): must hold config.json and a training state."""
         if not (path / CONFIG).is_file() or not (path / STATE).is_file():
             raise ConfigError(f"{path}: not a ninet run folder (no {CONFIG} and {STATE}; start one with ninet train)")
+        if writer:
+            for stale in path.glob(".*.tmp"):  # left by a process killed while writing a checkpoint
+                stale.unlink(missing_ok=True)
         return cls(path, writer)
 
     @staticmethod
@@ -72,8 +75,10 @@ class RunDir:
     def truncate_after(self, step: int) -> None:
         """Drop metric rows logged after ``step`` (a resumed run re-logs them)."""
         if self.writer and (self.path / METRICS).exists():
+            from ninet.io._files import write_bytes
+
             kept = [r for r in self.rows() if r.get("step", 0) <= step]
-            (self.path / METRICS).write_text("".join(json.dumps(r, default=float) + "\n" for r in kept))
+            write_bytes(self.path / METRICS, "".join(json.dumps(r, default=float) + "\n" for r in kept).encode())
 
     def plot_curves(self) -> Path | None:
         """training_curves.png: train loss and EPE, validation EPE and bad-3, against step."""

@@ -65,6 +65,13 @@ def _batch_epe(disparity: torch.Tensor, target: torch.Tensor, valid: torch.Tenso
     return float(err.mean()) if err.numel() else float("nan")
 
 
+def _worker_ignores_stop_signals(worker_id: int) -> None:  # noqa: ARG001
+    """Data workers leave SIGINT/SIGTERM to the main process (a scheduler signals the whole process group),
+    which checkpoints at the next step boundary and then shuts the workers down."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
 def _frozen_bn(model: torch.nn.Module) -> None:
     for module in model.modules():
         if isinstance(module, torch.nn.modules.batchnorm._BatchNorm):
@@ -99,7 +106,8 @@ class Trainer:
         if resume:
             self.run = RunDir.existing(run_path, writer=self.dist.is_main)
         else:
-            self.run = RunDir(run_path or RunDir.fresh_path(config.out, config.name, config.variant), writer=self.dist.is_main)
+            path = run_path or RunDir.fresh_path(config.out, config.name, config.variant)
+            self.run = RunDir(Path(dist_utils.broadcast_object(str(path), self.dist)), writer=self.dist.is_main)
         self._build()
 
     # ----------------------------------------------------------------------------------- setup
@@ -194,8 +202,9 @@ class Trainer:
     def _checkpoint(self) -> None:
         if self.dist.is_main:
             info = {"step": self.step, "total_steps": self.schedule.total_steps, "train": self.config.to_dict()}
-            save_training_state(self.run.file(STATE), self._state())
+            # weights first; the training state, which --resume reads, last: it marks the checkpoint complete
             save_checkpoint(self.run.file(LAST), self.model, metrics=self.last_val or {}, **info)
+            save_training_state(self.run.file(STATE), self._state())
         dist_utils.barrier(self.dist)
 
     # ------------------------------------------------------------------------------ loop
@@ -217,13 +226,14 @@ class Trainer:
         self.events.started(info)
         self.sampler.set_position(s.epoch(self.step), self.step % s.steps_per_epoch)
         loader = DataLoader(EpochIndexed(self.train_set), batch_size=c.batch_size, sampler=self.sampler, num_workers=c.workers,
-                            collate_fn=collate, persistent_workers=False, pin_memory=self.device.type == "cuda")  # fmt: skip
+                            collate_fn=collate, persistent_workers=False, pin_memory=self.device.type == "cuda",
+                            worker_init_fn=_worker_ignores_stop_signals if c.workers > 0 else None)  # fmt: skip
         status, message = "completed", ""
         try:
             batches = iter(loader)
             window_start, window_samples = time.perf_counter(), 0
             while self.step < s.total_steps:
-                if self.stop_requested:
+                if dist_utils.any_true(self.stop_requested, self.dist, self.device):  # every rank stops at the same step
                     status = "interrupted"
                     break
                 row = self._train_step(next(batches))

@@ -341,10 +341,6 @@ def _second_write_of_final_checkpoint(run: Path):
     return reached
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "Trainer._checkpoint writes last.train.safetensors before last.safetensors: a kill between the two at the "
-    "final step leaves last.safetensors one step old, and --resume (already at total_steps) never rewrites it. "
-    "Fix: write last.safetensors first (the training state is the commit marker). Remove this mark then."))  # fmt: skip
 def test_sigkill_inside_the_final_checkpoint_then_resume(tmp_path, reference):
     """The one window the random trials rarely hit: between the two files of the last checkpoint."""
     for attempt in range(3):
@@ -420,15 +416,9 @@ def test_bad_arguments_exit_2_with_an_error_line_and_no_traceback(case, tmp_path
     assert len(lines) == 1 and lines[0].startswith("error:") and BAD[case][1] in lines[0], err
 
 
-_PROGRESS_LINE = pytest.mark.xfail(strict=True, reason=(
-    "the error is raised inside run_training's `with Progress(...)`: rich prints the (empty) bar as a blank line "
-    "on a non-terminal stderr before the error line. Fix in ninet_cli/train.py: build the Trainer before "
-    "entering the Progress context. Remove this mark then."))  # fmt: skip
-
-
 @pytest.mark.parametrize("case", [
     "resume-not-a-run", "unknown-variant",
-    pytest.param("crop-larger-than-images", marks=_PROGRESS_LINE), pytest.param("missing-dataset", marks=_PROGRESS_LINE),
+    "crop-larger-than-images", "missing-dataset",
 ])  # fmt: skip
 def test_bad_arguments_print_exactly_one_line(case, tmp_path_factory):
     code, _, err, _ = _bad(case, tmp_path_factory)

@@ -1,0 +1,67 @@
+"""Bundle a training run's best checkpoint as the package's default model, with its model card.
+
+    python scripts/bundle_default.py RUN_DIR [--eval-json eval.json ...]
+
+Writes ``ninet/weights/default.safetensors`` (fp16 storage, loads into float32) and
+``ninet/weights/MODEL_CARD.md`` from the run's own ``config.json`` and ``metrics.jsonl``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+from ninet.checkpoint import export_checkpoint, read_metadata
+
+WEIGHTS = Path(__file__).resolve().parents[1] / "ninet" / "weights"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run", type=Path)
+    parser.add_argument("--command", required=True, help="the exact ninet train command that produced the run")
+    parser.add_argument("--evaluation", type=Path, help="a markdown file of fixture evaluations to include")
+    args = parser.parse_args()
+    config = json.loads((args.run / "config.json").read_text())
+    rows = [json.loads(line) for line in (args.run / "metrics.jsonl").read_text().splitlines()]
+    val = [r for r in rows if r.get("split") == "val"]
+    best = min(val, key=lambda r: r["epe"])
+    wall = os.path.getmtime(args.run / "last.safetensors") - os.path.getmtime(args.run / "config.json")
+    meta = read_metadata(args.run / "best.safetensors")
+    target = export_checkpoint(
+        args.run / "best.safetensors",
+        WEIGHTS / "default.safetensors",
+        card={"command": args.command, "steps": meta["step"], "wall_time_s": round(wall), "held_out": best},
+    )
+    train = config["train"]
+    lines = [
+        "# ninet default model: lite arl-ndp (NINet, ¼ width)",
+        "",
+        f"- **Weights**: `ninet/weights/default.safetensors`, {target.stat().st_size / 1e6:.1f} MB (fp16 storage, runs in fp32/bf16).",
+        f"- **Variant**: `{meta['variant']}`, width `{meta['config']['width']}`, max disparity {meta['config']['max_disp']} px,"
+        " full config in the checkpoint header (`ninet info`).",
+        f"- **Command**: `{args.command}`",
+        f"- **Data**: `{train['data']}` — synthetic scenes rendered on the fly (exact disparity and normals), random"
+        f" {train['crop'][0]}×{train['crop'][1]} crops; about 60 % of the surfaces textured with the photographs in"
+        " `../shared/data/textures` (Kodak, scikit-image, Wikimedia Commons, Brodatz/USC-SIPI, DTD, BSD68, Set5/14,"
+        " Urban100, Sun-Hays80; licences per file in its `mapping.csv`, several research-use only), the rest procedural.",
+        f"- **Schedule**: {meta['step']} steps chosen by best held-out EPE (of {config['total_steps']}), batch {train['batch_size']},"
+        f" Adam lr {train['lr']:g} with the paper's milestones scaled to the run, {config['precision']} on {config['device']}.",
+        f"- **Wall time**: {wall / 60:.0f} min on the 2-core development VM (Intel Xeon with AMX), {time.strftime('%Y-%m-%d')}.",
+        f"- **Held-out synthetic validation** ({train['val_count']} scenes from the reserved seed range, {train['crop'][0]}×{train['crop'][1]}):"
+        f" EPE {best['epe']:.2f} px, bad-1 {best['bad1']:.1f} %, bad-3 {best['bad3']:.1f} % (step {best['step']}).",
+        "",
+        "This is a short CPU run: a first model so that `ninet infer`, `eval`, `pointcloud` and `demo` work",
+        "out of the box. It is far from the paper's accuracy; a longer run replaces it.",
+    ]
+    if args.evaluation:
+        lines += ["", args.evaluation.read_text().strip()]
+    (WEIGHTS / "MODEL_CARD.md").write_text("\n".join(lines) + "\n")
+    print(f"wrote {target} and {WEIGHTS / 'MODEL_CARD.md'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,28 @@
+import json
+
+import numpy as np
+import pytest
+import torch
+
+import ninet
+from ninet_cli.main import main
+
+
+@pytest.mark.slow
+def test_demo_runs_the_whole_chain(tmp_path, capsys):
+    model = ninet.create_model("arl-ndp", width=0.125)
+    with torch.no_grad():
+        model.head.conv.bias.fill_(12.0)  # a constant 12 px start, so the plumbing has points to build
+    checkpoint = ninet.save_checkpoint(tmp_path / "m.safetensors", model)
+    out = tmp_path / "demo"
+    assert main(["demo", "-o", str(out), "--checkpoint", str(checkpoint), "--precision", "fp32", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    for name in ("left.png", "right.png", "disp.npy", "disp.png", "normals.png", "panel.png", "cloud.ply", "preview.png"):
+        assert (out / name).exists(), name
+    assert result["cloud"]["points"] > 1000 and result["cloud"]["has_normals"] and result["cloud"]["has_colors"]
+    assert result["metrics"]["epe"] > 0 and np.load(out / "disp.npy").shape == (320, 640)
+    import open3d as o3d
+
+    cloud = o3d.io.read_point_cloud(str(out / "cloud.ply"))
+    points = np.asarray(cloud.points)
+    assert len(points) == result["cloud"]["points"] and np.isfinite(points).all() and cloud.has_normals()
