@@ -95,6 +95,11 @@ def _check_file(path: Path) -> None:
         raise CheckpointError(f"{path}: a Git LFS pointer, not the weights (run 'git lfs pull')")
     if len(head) < 8:
         raise CheckpointError(f"{path}: too short to be a safetensors file ({len(head)} bytes)")
+    if head[:1] == b"\x80" and head[1:2] in (b"\x02", b"\x03", b"\x04", b"\x05") or head[:4] == b"PK\x03\x04":
+        raise CheckpointError(
+            f"{path}: a pickle / torch.save file, refused: unpickling can run arbitrary code;"
+            " ninet reads safetensors checkpoints only (convert trusted weights with safetensors.torch.save_file)"
+        )
 
 
 def open_safetensors(

@@ -67,6 +67,8 @@ def test_wrong_width_names_shape_mismatch(saved):
         (b"version https://git-lfs.github.com/spec/v1\noid sha256:abc\nsize 123\n", "Git LFS pointer"),
         (b"<html><body>404 Not Found</body></html>", "not a valid safetensors"),
         (b"\xff" * 64, "not a valid safetensors"),
+        (b"\x80\x04\x95" + b"\x00" * 64, "pickle / torch.save file, refused"),
+        (b"PK\x03\x04" + b"\x00" * 64, "pickle / torch.save file, refused"),
     ],
 )
 def test_bad_files_raise_checkpoint_error(tmp_path, content, problem):

@@ -59,7 +59,7 @@ def test_bad_inputs_keep_what_was_written(tmp_path, tiny_checkpoint, capsys):
         (["infer", str(tmp_path / "in/left/a.png"), str(tmp_path / "small.png")], "small.png: 10×10"),
         (["infer", str(tmp_path / "notes.png"), str(tmp_path / "notes.png")], "notes.png"),
         (["infer", str(tmp_path / "in/left/a.png"), str(tmp_path / "missing.png")], "missing.png: no such file"),
-        (["infer", str(tmp_path / "in/left/a.png"), str(tmp_path / "in/right/a.png"), "--checkpoint", str(pickle)], "model.pt"),
+        (["infer", str(tmp_path / "in/left/a.png"), str(tmp_path / "in/right/a.png"), "--checkpoint", str(pickle)], "model.pt: a pickle / torch.save file, refused"),
     ]
     for args, fragment in cases:
         code = main([*args, "-o", str(out)] + ([] if "--checkpoint" in args else ["--checkpoint", str(tiny_checkpoint)]))
