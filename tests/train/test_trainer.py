@@ -121,3 +121,15 @@ def test_stop_request_writes_a_checkpoint(tmp_path):
     result = trainer.fit()
     assert result.status == "interrupted" and result.step == 2 and "ninet train --resume" in result.message
     assert ninet.load_checkpoint(result.run_dir / LAST)[1]["step"] == 2
+
+
+def test_data_workers_leave_stop_signals_to_the_main_process():
+    """A scheduler's SIGTERM reaches the whole process group: a worker must survive it so that the main
+    process can checkpoint at the next step (it once killed the worker and crashed the run)."""
+    import subprocess
+    import sys
+
+    code = ("import os, signal; from ninet.train.trainer import _worker_ignores_stop_signals as f; f(0); "
+            "os.kill(os.getpid(), signal.SIGTERM); os.kill(os.getpid(), signal.SIGINT); print('alive')")  # fmt: skip
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0 and result.stdout.strip() == "alive"
