@@ -176,7 +176,7 @@ def test_bad_input_raises_the_library_errors(tmp_path, fixtures):
         evaluate(f"kitti2015:{fixtures / 'kitti2015'}", method="sgbm", precision="fp8")
     pickle_file = tmp_path / "model.pt"
     torch.save({"weights": torch.zeros(3)}, pickle_file)
-    with pytest.raises(CheckpointError, match="not a valid safetensors file"):
+    with pytest.raises(CheckpointError, match="a pickle / torch.save file, refused"):
         evaluate(f"sceneflow:{fixtures / 'flyingthings3d'}", checkpoint=pickle_file)
     with pytest.raises(CheckpointError, match="no such file"):
         evaluate(f"sceneflow:{fixtures / 'flyingthings3d'}", checkpoint=tmp_path / "none.safetensors")
