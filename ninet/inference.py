@@ -98,11 +98,13 @@ class Predictor:
 
 
 def _atomic_save_npy(path: Path, array: np.ndarray) -> None:
-    import os
+    import io as stdio
 
-    tmp = path.with_name(f".{path.name}.tmp.npy")
-    np.save(tmp, array)
-    os.replace(tmp, path)
+    from ninet.io._files import write_bytes
+
+    buffer = stdio.BytesIO()
+    np.save(buffer, array)
+    write_bytes(path, buffer.getvalue())
 
 
 def write_prediction(out_dir: str | Path, prediction: Prediction, left: np.ndarray | None = None) -> dict[str, Path]:

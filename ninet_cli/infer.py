@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import glob
 import statistics
 import time
 from pathlib import Path
@@ -11,21 +10,10 @@ from typing import Annotated, Optional
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from ninet.data.folder import IMAGE_EXTS
+from ninet.data.folder import glob_by_key, images_by_stem
 from ninet.errors import DataError
 from ninet.inference import Predictor, write_prediction
 from ninet_cli._util import console, err_console
-
-
-def _by_stem(folder: Path) -> dict[str, Path]:
-    return {p.stem: p for p in sorted(folder.iterdir()) if p.suffix.lower() in IMAGE_EXTS}
-
-
-def _glob_by_key(pattern: str) -> dict[str, Path]:
-    if pattern.count("*") != 1:
-        raise DataError(f"glob '{pattern}' must contain exactly one '*'")
-    head, tail = pattern.split("*")
-    return {p[len(head) : len(p) - len(tail)]: Path(p) for p in sorted(glob.glob(pattern))}
 
 
 def find_pairs(left: Optional[Path], right: Optional[Path], left_glob: Optional[str], right_glob: Optional[str]) -> list[tuple[str, Path, Path]]:
@@ -33,11 +21,11 @@ def find_pairs(left: Optional[Path], right: Optional[Path], left_glob: Optional[
     if left_glob or right_glob:
         if not (left_glob and right_glob):
             raise DataError("give both --left GLOB and --right GLOB")
-        lefts, rights = _glob_by_key(left_glob), _glob_by_key(right_glob)
+        lefts, rights = glob_by_key(left_glob), glob_by_key(right_glob)
     elif left is None or right is None:
         raise DataError("give LEFT and RIGHT (two images or two folders), or --left GLOB --right GLOB")
     elif left.is_dir() and right.is_dir():
-        lefts, rights = _by_stem(left), _by_stem(right)
+        lefts, rights = images_by_stem(left), images_by_stem(right)
     else:
         for path in (left, right):
             if not path.exists():

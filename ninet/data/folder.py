@@ -12,6 +12,7 @@ text the ``*`` matched; ``disp=GLOB`` optional.
 
 from __future__ import annotations
 
+import glob
 from pathlib import Path
 
 from ninet.data.base import PairDataset, PairRecord, Transform
@@ -22,7 +23,8 @@ DISPARITY_EXTS = (".pfm", ".png", ".npy")
 VIEW_NAMES = {"left": "right", "im0": "im1", "image_2": "image_3", "colored_0": "colored_1", "l": "r"}
 
 
-def _images(folder: Path) -> dict[str, Path]:
+def images_by_stem(folder: Path) -> dict[str, Path]:
+    """The image files of ``folder`` keyed by stem."""
     return {p.stem: p for p in sorted(folder.iterdir()) if p.suffix.lower() in IMAGE_EXTS and p.is_file()}
 
 
@@ -51,8 +53,8 @@ def scan_two_folders(root: Path) -> tuple[list[PairRecord], list[str]]:
         relative = left_dir.relative_to(root)
         disp_dirs = _sibling_trees(root, relative, ("disp", "gt")) if len(relative.parts) > 1 else []
         occ_dirs = _sibling_trees(root, relative, ("occ",)) if len(relative.parts) > 1 else []
-        rights = _images(right_dir)
-        for stem, left in _images(left_dir).items():
+        rights = images_by_stem(right_dir)
+        for stem, left in images_by_stem(left_dir).items():
             if stem not in rights:
                 problems.append(f"{right_dir / left.name}: missing right view of {left}")
                 continue
@@ -63,16 +65,20 @@ def scan_two_folders(root: Path) -> tuple[list[PairRecord], list[str]]:
     return records, problems
 
 
-def _glob_pairs(root: Path, pattern: str) -> dict[str, Path]:
+def glob_by_key(pattern: str, root: Path | None = None) -> dict[str, Path]:
+    """Files matching ``pattern`` (one ``*``, relative to ``root`` if given) keyed by the text the ``*`` matched."""
     if pattern.count("*") != 1:
-        raise DataError(f"{root}: glob '{pattern}' must contain exactly one '*'")
+        raise DataError(f"{root or pattern}: glob '{pattern}' must contain exactly one '*'")
     head, tail = pattern.split("*")
-    return {str(p.relative_to(root))[len(head) : len(str(p.relative_to(root))) - len(tail)]: p for p in sorted(root.glob(pattern))}
+    base = root if root is not None else Path()
+    found = sorted(base.glob(pattern)) if root is not None else sorted(Path(p) for p in glob.glob(pattern))
+    names = {str(p.relative_to(base)) if root is not None else str(p): p for p in found}
+    return {name[len(head) : len(name) - len(tail)]: p for name, p in names.items()}
 
 
 def scan_globs(root: Path, left: str, right: str, disp: str | None = None) -> tuple[list[PairRecord], list[str]]:
-    lefts, rights = _glob_pairs(root, left), _glob_pairs(root, right)
-    disps = _glob_pairs(root, disp) if disp else {}
+    lefts, rights = glob_by_key(left, root), glob_by_key(right, root)
+    disps = glob_by_key(disp, root) if disp else {}
     records, problems = [], []
     for key, path in lefts.items():
         if key not in rights:

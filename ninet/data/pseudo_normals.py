@@ -80,24 +80,19 @@ def checkpoint_teacher(path: str | Path, device: str = "cpu") -> Callable[[np.nd
 
 def write_pseudo_normals(path: Path, fused: dict[str, np.ndarray], teacher: str) -> None:
     """Cache one frame's fused normals (float16) and weights as a compressed .npz, atomically."""
-    import os
-    import tempfile
+    import io as stdio
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".npz", dir=path.parent)
-    os.close(fd)
-    try:
-        np.savez_compressed(
-            tmp,
-            normals=fused["normals"].astype(np.float16),
-            normal_weight=fused["normal_weight"].astype(np.float16),
-            teacher=np.array(teacher),
-            version=np.array(CACHE_VERSION),
-        )
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    from ninet.io._files import write_bytes
+
+    buffer = stdio.BytesIO()
+    np.savez_compressed(
+        buffer,
+        normals=fused["normals"].astype(np.float16),
+        normal_weight=fused["normal_weight"].astype(np.float16),
+        teacher=np.array(teacher),
+        version=np.array(CACHE_VERSION),
+    )
+    write_bytes(path, buffer.getvalue())
 
 
 def read_pseudo_normals(path: Path, size: tuple[int, int]) -> dict[str, Any]:
