@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ninet.errors import CheckpointError, DataError
+from ninet.errors import CheckpointError, ConfigError, DataError
 
 DEFAULT_WEIGHTS = "default.safetensors"
 
@@ -43,27 +43,50 @@ class Prediction:
     seconds: float
 
 
+def bundled_variant() -> tuple[str, str] | None:
+    """(variant, width) of the bundled default model, read from its metadata; None if there is none."""
+    from ninet.checkpoint import read_metadata
+
+    try:
+        meta = read_metadata(default_checkpoint())
+    except CheckpointError:
+        return None
+    return meta["variant"], meta["config"]["width"]
+
+
 class Predictor:
-    """Loads a model once and predicts pairs.
+    """Loads a model once and predicts pairs: the fast path (bf16 autocast + channels_last on CPUs with
+    native bf16, ``torch.inference_mode``, one thread per core) unless ``precision`` says otherwise.
 
     Args:
         checkpoint: a ninet ``.safetensors`` checkpoint; None → the bundled default model.
         variant: with no checkpoint, an untrained ``variant`` (for timing and tests) instead of the default.
+        width: the untrained variant's width ("lite" or "full").
         device: "auto", "cpu", "cuda" or "cuda:N".
-        precision: "auto" (bf16 where native), "fp32", "bf16" or "fp16" (CUDA).
+        precision: "auto" (bf16 where native, else fp32 with :attr:`notice` set), "fp32", "bf16" or "fp16" (CUDA).
         max_disp: predictions above this many pixels are marked invalid (0) in the outputs.
+        threads: CPU threads (default: every usable core).
+        compile_mode: None, or a ``torch.compile`` mode ("default", "reduce-overhead" = CUDA graphs, …).
     """
 
     def __init__(self, checkpoint: str | Path | None = None, variant: str | None = None, device: str = "auto",
-                 precision: str = "auto", max_disp: float | None = None):  # fmt: skip
+                 precision: str = "auto", max_disp: float | None = None, width: str = "lite",
+                 threads: int | None = None, compile_mode: str | None = None):  # fmt: skip
         from ninet.checkpoint import load_checkpoint
         from ninet.registry import create_model
+        from ninet.runtime import configure_cpu
         from ninet.train.precision import memory_format, resolve_device, resolve_precision
 
+        configure_cpu(threads)
         self.device = resolve_device(device)
         self.precision = resolve_precision(precision, self.device)
+        self.notice = None
+        if precision == "auto" and self.device.type == "cpu" and self.precision == "fp32":
+            self.notice = "this CPU has no native bf16 (AMX / AVX512-BF16): running in fp32, expect ≈3× slower"
+        if compile_mode == "reduce-overhead" and self.device.type != "cuda":
+            raise ConfigError("--cuda-graphs needs --device cuda")
         if checkpoint is None and variant is not None:
-            self.model, self.source = create_model(variant).eval(), f"untrained {variant}"
+            self.model, self.source = create_model(variant, width=width).eval(), f"untrained {variant} ({width})"
         else:
             path = Path(checkpoint) if checkpoint is not None else default_checkpoint()
             self.model, meta = load_checkpoint(path)
@@ -73,6 +96,9 @@ class Predictor:
         self.memory_format = memory_format(self.precision, self.device)
         self.model = self.model.to(self.device, memory_format=self.memory_format).float()
         self.max_disp = max_disp
+        self._forward = self.model
+        if compile_mode is not None:
+            self._forward = torch.compile(self.model, mode=None if compile_mode == "default" else compile_mode, dynamic=False)
 
     def predict(self, left: np.ndarray, right: np.ndarray) -> Prediction:
         """``left``, ``right``: (H, W, 3) uint8 RGB of the same size → :class:`Prediction`."""
@@ -80,14 +106,14 @@ class Predictor:
 
         if left.shape != right.shape:
             raise DataError(f"left and right views differ in size: {left.shape[1]}×{left.shape[0]} vs {right.shape[1]}×{right.shape[0]}")
-        to_tensor = lambda a: (torch.from_numpy(np.ascontiguousarray(a)).permute(2, 0, 1)[None].float().div_(255)  # noqa: E731
+        to_tensor = lambda a: (torch.from_numpy(np.ascontiguousarray(a)).permute(2, 0, 1)[None].float().div_(255)
                                .to(self.device).contiguous(memory_format=self.memory_format))  # fmt: skip
         l, r = to_tensor(left), to_tensor(right)
         if self.device.type == "cuda":
             torch.cuda.synchronize(self.device)
         start = time.perf_counter()
         with torch.inference_mode(), autocast(self.precision, self.device):
-            out = self.model(l, r)
+            out = self._forward(l, r)
         disparity = out.disparity[0, 0].float().cpu().numpy()
         seconds = time.perf_counter() - start
         if self.max_disp is not None:

@@ -10,7 +10,7 @@ from rich.table import Table
 
 from ninet.train.finetune import finetune
 from ninet_cli._util import console
-from ninet_cli.synth import parse_size
+from ninet_cli._util import parse_size
 from ninet_cli.train import ProgressEvents, training_progress
 
 

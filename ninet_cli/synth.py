@@ -10,18 +10,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from ninet.data.synth_writer import write_synthetic
 from ninet.errors import DataError
-from ninet_cli._util import console, err_console
-
-
-def parse_size(text: str) -> tuple[int, int]:
-    """``"320x640"`` → (320, 640)."""
-    try:
-        height, width = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise DataError(f"size '{text}' is not HxW (e.g. 320x640)") from None
-    if height < 16 or width < 16:
-        raise DataError(f"size '{text}' is too small (at least 16x16)")
-    return height, width
+from ninet_cli._util import console, err_console, parse_size
 
 
 def synth_command(

@@ -16,7 +16,7 @@ from ninet.train.run_dir import CONFIG
 from ninet.train import distributed as dist_utils
 from ninet.train.trainer import Trainer
 from ninet_cli._util import console, err_console
-from ninet_cli.synth import parse_size
+from ninet_cli._util import parse_size
 
 
 class ProgressEvents:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from ninet.models.blocks import ResBlock, conv, scaled, upconv
+from ninet.models.blocks import ResBlock, concat, conv, scaled, upconv
 
 
 class AggregationUNet(nn.Module):
@@ -55,7 +55,7 @@ class AggregationUNet(nn.Module):
         i3 = self.iconv3(torch.cat([self.upconv3(i4), x3], 1))
         i2 = self.iconv2(torch.cat([self.upconv2(i3), skip2], 1))
         i1 = self.iconv1(torch.cat([self.upconv1(i2), skip1], 1))
-        i0 = self.iconv0(torch.cat([self.upconv0(i1), image], 1))
+        i0 = self.iconv0(concat([self.upconv0(i1), image]))
         return [i3, i2, i1, i0]
 
 

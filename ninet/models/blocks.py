@@ -44,6 +44,19 @@ class ResBlock(nn.Module):
         return self.relu(y + self.shortcut(x))
 
 
+def concat(tensors: list[torch.Tensor] | tuple[torch.Tensor, ...], dim: int = 1) -> torch.Tensor:
+    """``torch.cat`` in the autocast compute dtype while autocast is on (bf16/fp16), else as ``torch.cat``.
+
+    A float32 image or disparity concatenated with bf16 features would promote the whole map to
+    float32, and every following layer would pay a cast and twice the memory traffic.
+    """
+    device = tensors[0].device.type
+    if not torch.is_autocast_enabled(device):
+        return torch.cat(list(tensors), dim)
+    dtype = torch.get_autocast_dtype(device)
+    return torch.cat([t.to(dtype) for t in tensors], dim)
+
+
 def downsample_image(image: torch.Tensor, scale: int) -> torch.Tensor:
     """Average-pool ``image`` (B, C, H, W) by 2^scale (§0)."""
     return image if scale == 0 else nn.functional.avg_pool2d(image, 2**scale)

@@ -49,11 +49,10 @@ def deform_conv2d(
     sample_y = ys + ky.reshape(1, taps, 1, 1) + offset[:, :, 0]  # (B, K, H, W)
     sample_x = xs + kx.reshape(1, taps, 1, 1) + offset[:, :, 1]
     grid = normalise_grid(sample_y, sample_x, h, w).reshape(b, taps * h, w, 2)
-    columns = nn.functional.grid_sample(
-        full_precision(x), grid.to(full_precision(x).dtype), mode="bilinear", padding_mode="zeros", align_corners=True
-    )
-    columns = columns.view(b, c, taps, h, w) * mask.unsqueeze(1)
-    y = torch.einsum("bckhw,ock->bohw", columns, weight.reshape(out_ch, c, taps))
+    source = full_precision(x)  # sampled in float32: one cast of the input, not of the K-times larger columns
+    columns = nn.functional.grid_sample(source, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
+    columns = columns.view(b, c, taps, h, w).mul_(full_precision(mask).unsqueeze(1))  # in place: no second buffer
+    y = torch.einsum("bckhw,ock->bohw", columns, weight.reshape(out_ch, c, taps))  # bf16 GEMM under autocast
     return y if bias is None else y + bias.view(1, -1, 1, 1)
 
 
@@ -74,6 +73,6 @@ class DeformConv2d(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """``x`` (B, in_ch, H, W) → (B, out_ch, H, W)."""
-        om = self.offset_mask(x)
+        om = full_precision(self.offset_mask(x)).contiguous()  # NCHW float32 offset and mask planes
         offset, mask = om[:, : 2 * self.taps], 2 * torch.sigmoid(om[:, 2 * self.taps :])
         return deform_conv2d(x, offset, mask, self.conv.weight, self.conv.bias)

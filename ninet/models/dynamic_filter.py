@@ -15,7 +15,8 @@ CENTRE_LOGIT = 4.0
 def dynamic_filter(x: torch.Tensor, affinity: torch.Tensor, kernel: int) -> torch.Tensor:
     """X̃_ij = Σ_{a,b} X_{i+a, j+b} · A_ij(a, b) (Eq. 8), zeros outside the image.
 
-    Loops over the k² shifts instead of building a k²-times unfold buffer.
+    Loops over the k² shifts, accumulating in place on the valid sub-rectangle of each shift: no
+    padded copy and no k²-times unfold buffer.
 
     Args:
         x: (B, C, H, W) features.
@@ -26,12 +27,18 @@ def dynamic_filter(x: torch.Tensor, affinity: torch.Tensor, kernel: int) -> torc
     """
     dims = check_shapes(x=(x, "B C H W"), affinity=(affinity, f"B {kernel * kernel} H W"))
     h, w, r = dims["H"], dims["W"], kernel // 2
-    padded = nn.functional.pad(x, (r, r, r, r))
-    out = torch.zeros_like(x)
+    channels_last = x.is_contiguous(memory_format=torch.channels_last) and not x.is_contiguous()
+    # per-pixel weights broadcast over channels vectorise along W in NCHW (≈4× faster than channels_last)
+    x, affinity = x.contiguous(), affinity.to(x.dtype).contiguous()
+    out = x * affinity[:, r * kernel + r : r * kernel + r + 1]  # centre tap
     for index in range(kernel * kernel):
-        a, b = divmod(index, kernel)
-        out = out + padded[:, :, a : a + h, b : b + w] * affinity[:, index : index + 1]
-    return out
+        dy, dx = index // kernel - r, index % kernel - r
+        if (dy, dx) == (0, 0) or abs(dy) >= h or abs(dx) >= w:
+            continue
+        rows, cols = slice(max(0, -dy), h - max(0, dy)), slice(max(0, -dx), w - max(0, dx))  # where p + (a, b) is inside
+        src_rows, src_cols = slice(max(0, dy), h + min(0, dy)), slice(max(0, dx), w + min(0, dx))
+        out[:, :, rows, cols].addcmul_(x[:, :, src_rows, src_cols], affinity[:, index : index + 1, rows, cols])
+    return out.contiguous(memory_format=torch.channels_last) if channels_last else out
 
 
 class DynamicLocalFilter(nn.Module):
@@ -52,5 +59,5 @@ class DynamicLocalFilter(nn.Module):
 
     def forward(self, query: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         """``query`` (B, query_ch, H, W), ``x`` (B, C, H, W) → (B, C, H, W)."""
-        affinity = torch.softmax(self.logits(self.block(query)), dim=1)
+        affinity = torch.softmax(self.logits(self.block(query)).contiguous(), dim=1)  # NCHW: vectorised over W
         return dynamic_filter(x, affinity, self.kernel)  # Eq. 8

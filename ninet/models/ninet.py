@@ -7,7 +7,7 @@ from torch import nn
 
 from ninet.config import NINetConfig
 from ninet.models.aggregation import AggregationUNet, DisparityHead
-from ninet.models.blocks import ResBlock, downsample_image, scaled, upsample2
+from ninet.models.blocks import ResBlock, concat, downsample_image, scaled, upsample2
 from ninet.models.confidence import ConfidenceHead
 from ninet.models.correlation import Correlation
 from ninet.models.encoder import FeatureEncoder
@@ -17,7 +17,7 @@ from ninet.models.padding import InputPadder
 from ninet.models.propagation import Propagation
 from ninet.models.residual import ResidualStage
 from ninet.models.squeezed_volume import SqueezedVolume
-from ninet.models.warp import full_precision, warped_error
+from ninet.models.warp import full_precision, full_precision_forward, warped_error
 from ninet.shapes import check_shapes
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -125,7 +125,7 @@ class NINet(nn.Module):
         padder = InputPadder(dims["H"], dims["W"], self.multiple)
         left_n, right_n = padder.pad((left - self.mean) / self.std, (right - self.mean) / self.std)
         disparities, normals, confidences = self.forward_padded(left_n, right_n)
-        crop = lambda maps: [padder.unpad(m, s) for s, m in enumerate(maps)] if maps else None  # noqa: E731
+        crop = lambda maps: [padder.unpad(m, s) for s, m in enumerate(maps)] if maps else None
         disparities, normals, confidences = crop(disparities), crop(normals), crop(confidences)
         return StereoOutput(
             disparity=disparities[0],
@@ -158,16 +158,16 @@ class NINet(nn.Module):
         disparity: dict[int, torch.Tensor] = {}
         confidence: dict[int, torch.Tensor] = {}
         for s in (3, 2, 1, 0):
-            d = full_precision(self.head(features[3])) if s == 3 else upsample2(disparity[s + 1])
+            d = full_precision_forward(self.head, features[3]) if s == 3 else upsample2(disparity[s + 1])
             il, ir = left_pyr[s], right_pyr[s]
             normal = [normals[s]] if normals is not None else []
             if self.propagation is not None:
                 error = warped_error(il, ir, d, s)
                 confidence[s] = full_precision(self.confidence[f"s{s}"](d, error, features[s], s))
-                d = self.propagation[f"s{s}"](d, confidence[s], torch.cat([*normal, il, ir, error], 1))  # Eq. 4–6
+                d = self.propagation[f"s{s}"](d, confidence[s], concat([*normal, il, ir, error]))  # Eq. 4–6
             if s <= 2:
                 error = warped_error(il, ir, d, s)
-                query = torch.cat([il, ir, d / 2**s, error, *normal], 1)
+                query = concat([il, ir, d / 2**s, error, *normal])
                 d = torch.relu(d + 2**s * full_precision(self.residual[f"s{s}"](query, features[s])))
             disparity[s] = d
         return (

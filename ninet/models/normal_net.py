@@ -6,7 +6,7 @@ import torch
 from torch import nn
 
 from ninet.models.aggregation import AggregationUNet
-from ninet.models.blocks import scaled, upsample2
+from ninet.models.blocks import concat, scaled, upsample2
 from ninet.models.hourglass import Hourglass
 from ninet.models.warp import full_precision
 
@@ -24,7 +24,7 @@ class NormalRefinement(nn.Module):
         self.net = Hourglass(3 + 3 + 3 + feature_ch, scaled(32, width), 3)
 
     def forward(self, left: torch.Tensor, right: torch.Tensor, coarse: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
-        return self.net(torch.cat([left, right, coarse, features], 1))
+        return self.net(concat([left, right, coarse, features]))
 
 
 class NormalSubNet(nn.Module):

@@ -10,7 +10,7 @@ import torch
 from torch import nn
 
 from ninet.models.blocks import scaled
-from ninet.models.warp import full_precision, normalise_grid, pixel_grid
+from ninet.models.warp import full_precision, full_precision_forward, normalise_grid, pixel_grid
 from ninet.shapes import check_shapes
 
 #: (dy, dx) of the 8 neighbours p_i of the 3×3 window, row-major without the centre
@@ -79,8 +79,11 @@ def propagate(
     """
     check_shapes(disparity=(disparity, "B 1 H W"), confidence=(confidence, "B 1 H W"), affinity=(affinity, "B 8 H W"))
     neighbours = sample_neighbours(torch.cat([disparity, confidence], 1), offsets)  # (B, 2, 8, H, W)
-    weights = normalise_affinities(affinity, neighbours[:, 1], normalisation, eps)  # Eq. 5
-    return (weights * neighbours[:, 0]).sum(1, keepdim=True) + (1 - weights.sum(1, keepdim=True)) * disparity  # Eq. 6
+    weighted = affinity * neighbours[:, 1]  # a_i c_i
+    floor = eps if normalisation == "paper" else 1.0
+    norm = weighted.abs().sum(1, keepdim=True).clamp_min(floor)  # Eq. 5 denominator
+    # Eq. 6 rearranged, Σ ã_i d_i + (1 − Σ ã_i) d = d + Σ_i a_i c_i (d_i − d) / max(ε, Σ|a c|): fewer full-size passes
+    return disparity + torch.linalg.vecdot(weighted, neighbours[:, 0] - disparity, dim=1).unsqueeze(1) / norm
 
 
 class Propagation(nn.Module):
@@ -122,7 +125,9 @@ class Propagation(nn.Module):
 
     def forward(self, disparity: torch.Tensor, confidence: torch.Tensor, guidance: torch.Tensor) -> torch.Tensor:
         """``disparity``, ``confidence`` (B, 1, H, W); ``guidance`` (B, guidance_ch, H, W) → (B, 1, H, W)."""
-        out = full_precision(self.guidance(guidance))
+        # the last layer in float32: its offsets say where disparities are read (bf16 ones moved single pixels by
+        # up to 3 px on the FlyingThings3D fixture); NCHW planes so the slices below are contiguous
+        out = full_precision_forward(self.guidance[-1], self.guidance[:-1](guidance)).contiguous()
         b, _, h, w = out.shape
         offsets = out[:, :16].reshape(b, 8, 2, h, w) if self.learn_offsets else None  # Eq. 4: Δp_i
         affinity = torch.tanh(out[:, -8:]) / self.gamma  # a_i = tanh(â_i)/γ

@@ -6,9 +6,10 @@ import torch
 from torch import nn
 
 from ninet.models.attention import ErrorAttention
-from ninet.models.blocks import scaled
+from ninet.models.blocks import concat, scaled
 from ninet.models.deform_conv import DeformConv2d
 from ninet.models.dynamic_filter import DynamicLocalFilter
+from ninet.models.warp import full_precision_forward
 
 
 def _act() -> nn.Module:
@@ -43,7 +44,7 @@ class DeformableHourglass(nn.Module):
         x2 = self.deform2(self.down2(x1))
         y1 = self.up2(x2) + self.skip1(x1)
         y0 = self.up1(y1) + self.skip0(x)
-        return self.out(y0)
+        return full_precision_forward(self.out, y0)  # a residual disparity: float32
 
 
 class ResidualStage(nn.Module):
@@ -66,7 +67,7 @@ class ResidualStage(nn.Module):
 
     def forward(self, query: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
         """Residual (B, 1, H_s, W_s) in scale-s pixels (the caller multiplies by 2^s)."""
-        x = torch.cat([query, features], 1)
+        x = concat([query, features])
         if self.attention is not None:
             x = self.attention(query, x)  # Eq. 7
         if self.filter is not None:

@@ -13,6 +13,16 @@ def full_precision(x: torch.Tensor) -> torch.Tensor:
     return x.float() if x.dtype in (torch.float16, torch.bfloat16) else x
 
 
+def full_precision_forward(module: nn.Module, x: torch.Tensor) -> torch.Tensor:
+    """``module(x)`` in float32 with autocast off.
+
+    For the few small layers whose outputs are disparities, disparity residuals or sampling offsets:
+    a bf16 output carries only 8 significant bits (a 100 px disparity would be off by up to 0.4 px).
+    """
+    with torch.autocast(x.device.type, enabled=False):
+        return module(full_precision(x))
+
+
 def pixel_grid(height: int, width: int, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Pixel coordinates ``(ys, xs)``, each (1, H, W), dtype and device of ``like``."""
     ys = torch.arange(height, dtype=like.dtype, device=like.device).view(1, height, 1).expand(1, height, width)

@@ -1,3 +1,4 @@
+import pytest
 import torch
 
 from ninet.models.dynamic_filter import DynamicLocalFilter, dynamic_filter
@@ -21,8 +22,8 @@ def test_one_hot_left_neighbour_shifts_by_one_pixel():
     assert torch.all(out[..., 0] == 0)
 
 
-def test_eq8_equals_explicit_sum():
-    k, h, w = 5, 4, 6
+@pytest.mark.parametrize("k, h, w", [(5, 4, 6), (3, 5, 7), (5, 2, 3)])
+def test_eq8_equals_explicit_sum(k, h, w):
     x = torch.randn(1, 2, h, w, dtype=torch.float64)
     a = torch.softmax(torch.randn(1, k * k, h, w, dtype=torch.float64), 1)
     out = dynamic_filter(x, a, k)
@@ -45,3 +46,17 @@ def test_fresh_filter_is_centre_heavy():
     centre = torch.softmax(module.logits.bias, 0)[4]
     assert centre > 0.8
     torch.testing.assert_close(out[..., 1:-1, 1:-1], x[..., 1:-1, 1:-1])  # kernels sum to 1
+
+
+def test_channels_last_input_gives_the_same_values_and_layout():
+    x = torch.randn(1, 6, 9, 11)
+    a = torch.softmax(torch.randn(1, 9, 9, 11), 1)
+    out = dynamic_filter(x.contiguous(memory_format=torch.channels_last), a.contiguous(memory_format=torch.channels_last), 3)
+    assert out.is_contiguous(memory_format=torch.channels_last)
+    torch.testing.assert_close(out, dynamic_filter(x, a, 3))
+
+
+def test_in_place_accumulation_keeps_gradients_exact():
+    x = torch.randn(1, 2, 4, 5, dtype=torch.float64, requires_grad=True)
+    a = torch.rand(1, 9, 4, 5, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda x, a: dynamic_filter(x, a, 3), (x, a))
