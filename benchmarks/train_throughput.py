@@ -28,7 +28,9 @@ def measure(variant: str, precision: str, steps: int, height: int, width: int, b
     from ninet.registry import create_model
     from ninet.train.precision import autocast, memory_format
 
-    torch.set_num_threads(os.cpu_count() or 1)
+    from ninet.runtime import configure_cpu
+
+    configure_cpu()  # every core, tuned malloc: as the trainer runs
     torch.manual_seed(0)
     device = torch.device("cpu")
     fmt = memory_format(precision, device)

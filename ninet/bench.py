@@ -48,6 +48,7 @@ class BenchResult:
     percent_of_peak: float
     machine: dict[str, Any] = field(default_factory=dict)
     compiled: str = "no"
+    notice: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -198,7 +199,7 @@ def run_bench(
         network_median_s=statistics.median(network), pairs_per_s=1.0 / median,
         peak_mem_mb=peak_mem, activation_mem_mb=activation, model_gflops=model_gflops,
         gflops=model_gflops / median, peak_gflops=peak, percent_of_peak=100.0 * model_gflops / median / peak,
-        machine=machine_description(dev), compiled=compile_mode or "no",
+        machine=machine_description(dev), compiled=compile_mode or "no", notice=predictor.notice,
     )  # fmt: skip
     return result, rows
 

@@ -37,3 +37,7 @@ class CheckpointError(NinetError):
 
 class DataError(NinetError):
     """A dataset file or folder that cannot be read: the message names the file and the problem."""
+
+
+class OnnxError(NinetError):
+    """An ONNX export that cannot be written, read, run, or does not match PyTorch (``ninet.export``)."""

@@ -59,6 +59,8 @@ def bench_command(
     table.add_row("compute", f"{result.model_gflops:.1f} GFLOP/pair → {result.gflops:.0f} GFLOP/s = "
                   f"{result.percent_of_peak:.1f} % of the measured {result.peak_gflops:.0f} GFLOP/s peak")  # fmt: skip
     console.print(table)
+    if result.notice:
+        err_console.print(f"note: {result.notice}")
     if rows:
         ops = Table(title="top operators (self time, one call)")
         for column in ("op", "calls", "self ms", "%"):

@@ -11,8 +11,9 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from ninet.data.folder import glob_by_key, images_by_stem
-from ninet.errors import DataError
+from ninet.errors import DataError, OnnxError
 from ninet.inference import Predictor, write_prediction
+from ninet.onnx_runtime import OnnxPredictor
 from ninet_cli._util import console, err_console
 
 
@@ -39,6 +40,24 @@ def find_pairs(left: Optional[Path], right: Optional[Path], left_glob: Optional[
     return [(key, lefts[key], rights[key]) for key in lefts]
 
 
+def check_onnx_options(onnx: Path, checkpoint: Path | None, device: str, precision: str) -> None:
+    """Refuse the options that do not apply to ``--onnx`` (before any file is read)."""
+    if checkpoint is not None:
+        raise OnnxError(f"{onnx}: --onnx and --checkpoint are mutually exclusive (the ONNX file holds the weights)")
+    if device not in ("auto", "cpu"):
+        raise OnnxError(f"{onnx}: --onnx runs on onnxruntime's CPU provider; --device {device} is not available")
+    if precision not in ("auto", "fp32"):
+        raise OnnxError(f"{onnx}: the ONNX export is fp32; --precision {precision} is not available")
+
+
+def onnx_predictor(onnx: Path, variant: str | None, max_disp: float | None) -> OnnxPredictor:
+    """An :class:`OnnxPredictor` for ``--onnx``; ``--variant`` checks the file's variant."""
+    predictor = OnnxPredictor(onnx, max_disp)
+    if variant is not None and predictor.variant != variant:
+        raise OnnxError(f"{onnx}: holds variant '{predictor.variant}', not the requested '{variant}'")
+    return predictor
+
+
 def infer_command(
     left: Annotated[Optional[Path], typer.Argument(help="Left image, or a folder of left images.")] = None,
     right: Annotated[Optional[Path], typer.Argument(help="Right image, or a folder of right images.")] = None,
@@ -46,6 +65,7 @@ def infer_command(
     left_glob: Annotated[Optional[str], typer.Option("--left", help="Glob of left images (one '*').")] = None,
     right_glob: Annotated[Optional[str], typer.Option("--right", help="Glob of right images (one '*').")] = None,
     checkpoint: Annotated[Optional[Path], typer.Option(help="A ninet checkpoint (default: the bundled model).")] = None,
+    onnx: Annotated[Path | None, typer.Option("--onnx", help="A `ninet export` ONNX file, run on onnxruntime (CPU).")] = None,
     variant: Annotated[Optional[str], typer.Option(help="Check the checkpoint is this variant (alone: untrained).")] = None,
     device: Annotated[str, typer.Option(help="auto | cpu | cuda.")] = "auto",
     precision: Annotated[str, typer.Option(help="auto | fp32 | bf16 | fp16.")] = "auto",
@@ -54,8 +74,15 @@ def infer_command(
     """Predict disparity (disp.npy/.png, disp_kitti.png), normals and confidence at the input's exact size."""
     from ninet import io
 
+    if onnx is not None:
+        check_onnx_options(onnx, checkpoint, device, precision)
     pairs = find_pairs(left, right, left_glob, right_glob)
-    predictor = Predictor(checkpoint, variant, device, precision, max_disp)
+    if onnx is not None:
+        predictor = onnx_predictor(onnx, variant, max_disp)
+    else:
+        predictor = Predictor(checkpoint, variant, device, precision, max_disp)
+        if predictor.notice:
+            err_console.print(f"note: {predictor.notice}")
     seconds, total_start = [], time.perf_counter()
     with Progress(TextColumn("inferring"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), console=err_console,
                   disable=len(pairs) == 1) as bar:  # fmt: skip

@@ -6,10 +6,12 @@ import os
 import sys
 
 import typer
+from rich.markup import escape
 
 from ninet.errors import NinetError
-from ninet_cli import data, demo, finetune, infer, info, pointcloud, pseudo_normals, synth, train, variants
+from ninet_cli import bench, data, demo, finetune, infer, info, pointcloud, pseudo_normals, synth, train, variants
 from ninet_cli import eval as eval_cli
+from ninet_cli import export as export_cli
 from ninet_cli._util import err_console
 
 app = typer.Typer(
@@ -26,8 +28,10 @@ app.command("synth")(synth.synth_command)
 app.command("train")(train.train_command)
 app.command("finetune")(finetune.finetune_command)
 app.command("infer")(infer.infer_command)
+app.command("export")(export_cli.export_command)
 app.command("demo")(demo.demo_command)
 app.command("eval")(eval_cli.eval_command)
+app.command("bench")(bench.bench_command)
 app.command("pointcloud")(pointcloud.pointcloud_command)
 app.command("pseudo-normals")(pseudo_normals.pseudo_normals_command)
 
@@ -40,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     except NinetError as exc:
         if os.environ.get("NINET_DEBUG") == "1":
             raise
-        err_console.print(f"[bold red]error:[/] {exc}", markup=True, highlight=False)
+        err_console.print(f"[bold red]error:[/] {escape(str(exc))}", markup=True, highlight=False)  # a message may hold [brackets]
         return 2
     except typer.Exit as exc:
         return exc.exit_code

@@ -83,7 +83,7 @@ def propagate(
     floor = eps if normalisation == "paper" else 1.0
     norm = weighted.abs().sum(1, keepdim=True).clamp_min(floor)  # Eq. 5 denominator
     # Eq. 6 rearranged, Σ ã_i d_i + (1 − Σ ã_i) d = d + Σ_i a_i c_i (d_i − d) / max(ε, Σ|a c|): fewer full-size passes
-    return disparity + torch.linalg.vecdot(weighted, neighbours[:, 0] - disparity, dim=1).unsqueeze(1) / norm
+    return disparity + (weighted * (neighbours[:, 0] - disparity)).sum(1, keepdim=True) / norm
 
 
 class Propagation(nn.Module):

@@ -112,7 +112,11 @@ class Trainer:
 
     # ----------------------------------------------------------------------------------- setup
     def _build(self) -> None:
+        from ninet.runtime import configure_cpu
+
         c = self.config
+        if self.device.type == "cpu":
+            configure_cpu(torch.get_num_threads())  # keep the caller's (or torchrun's) thread count; tune malloc
         torch.manual_seed(c.seed)
         model = create_model(c.variant, width=c.width, max_disp=c.max_disp, **c.model_overrides)
         if c.init_checkpoint:
