@@ -9,7 +9,7 @@ import typer
 from rich.markup import escape
 
 from ninet.errors import NinetError
-from ninet_cli import bench, data, demo, finetune, infer, info, pointcloud, pseudo_normals, synth, train, variants
+from ninet_cli import ablate, bench, data, demo, finetune, infer, info, pointcloud, pseudo_normals, synth, train, variants
 from ninet_cli import eval as eval_cli
 from ninet_cli import export as export_cli
 from ninet_cli._util import err_console
@@ -32,6 +32,7 @@ app.command("export")(export_cli.export_command)
 app.command("demo")(demo.demo_command)
 app.command("eval")(eval_cli.eval_command)
 app.command("bench")(bench.bench_command)
+app.command("ablate")(ablate.ablate_command)
 app.command("pointcloud")(pointcloud.pointcloud_command)
 app.command("pseudo-normals")(pseudo_normals.pseudo_normals_command)
 

@@ -8,6 +8,7 @@ from typing import Annotated, Any, Optional
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
+from ninet.checkpoint import read_metadata
 from ninet.config import DEFAULT_WIDTH
 from ninet.errors import ConfigError
 from ninet.registry import DEFAULT_VARIANT, get_config
@@ -96,6 +97,8 @@ def train_command(
     out: Annotated[str, typer.Option(help="Folder of runs.")] = "runs",
     name: Annotated[Optional[str], typer.Option(help="Run name (default VARIANT-TIME).")] = None,
     resume: Annotated[Optional[Path], typer.Option(help="Continue this run folder from its last checkpoint.")] = None,
+    init: Annotated[Optional[Path], typer.Option(help="Start from these weights (a ninet checkpoint of the same variant).")] = None,
+    milestones: Annotated[Optional[str], typer.Option(help="lr milestones as fractions of the run, e.g. 0.5,0.75,0.9.")] = None,
 ) -> int:
     """Train a variant; writes runs/NAME/ (config, metrics.jsonl, checkpoints, curves and prediction PNGs)."""
     if resume is not None:
@@ -107,9 +110,25 @@ def train_command(
         return run_training(config, resume, resume=True)
     get_config(variant)  # unknown variant → the known names
     crop_hw = parse_size(crop) if crop else None
+    if init is not None:
+        read_metadata(init)  # a missing or foreign file → one line naming it, before anything is created
     config = TrainConfig.with_preset(
         preset, variant=variant, width=width, data=data, val=val, epochs=epochs, steps=steps, batch_size=batch_size,
         crop=crop_hw, lr=lr, precision=precision, device=device, workers=workers, seed=seed, freeze_bn=freeze_bn,
         checkpoint_every=checkpoint_every, log_every=log_every, val_every=val_every, out=out, name=name,
+        init_checkpoint=str(init) if init is not None else None, milestones=parse_milestones(milestones),
     )  # fmt: skip
     return run_training(config)
+
+
+def parse_milestones(text: str | None) -> tuple[float, ...] | None:
+    """``"0.5,0.75,0.9"`` → (0.5, 0.75, 0.9): increasing fractions in (0, 1), one per lr factor."""
+    if text is None:
+        return None
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise ConfigError(f"--milestones '{text}' is not comma-separated fractions (e.g. 0.5,0.75,0.9)") from None
+    if len(values) != 3 or not 0 < values[0] < values[1] < values[2] < 1:
+        raise ConfigError(f"--milestones '{text}': need 3 increasing fractions in (0, 1), one per lr factor 0.4, 0.1, 0.04")
+    return values

@@ -1,0 +1,58 @@
+"""``ninet ablate``: every variant on the same budget, data and seed → the paper's Table 1 (+ Table 3's EPEs)."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.table import Table
+
+from ninet.ablate import AblationPlan, markdown_table, run_ablation
+from ninet.io._files import write_bytes
+from ninet.registry import list_variants
+from ninet_cli._util import console, parse_size
+from ninet_cli.train import ProgressEvents, training_progress
+
+
+def ablate_command(
+    budget: Annotated[int, typer.Option(help="Training steps per variant (equal for all).")] = 300,
+    variants: Annotated[str, typer.Option(help="Comma-separated variants, or 'all' (Table 1's nine).")] = "all",
+    data: Annotated[str, typer.Option(help="Training dataset spec (default: synthetic scenes).")] = "synth",
+    val: Annotated[Optional[str], typer.Option(help="Held-out evaluation spec (default: held-out synthetic scenes).")] = None,
+    val_count: Annotated[int, typer.Option(help="Held-out synthetic scenes when --val is not given.", min=1)] = 16,
+    seed: Annotated[int, typer.Option(help="Seed shared by every variant.")] = 0,
+    width: Annotated[str, typer.Option(help="lite or full.")] = "lite",
+    crop: Annotated[str, typer.Option(help="Training crop HxW (multiples of 64).")] = "192x384",
+    batch_size: Annotated[int, typer.Option(help="Batch size.", min=1)] = 4,
+    precision: Annotated[str, typer.Option(help="auto | fp32 | bf16 | fp16.")] = "auto",
+    workers: Annotated[int, typer.Option(help="Data-loader worker processes.", min=0)] = 0,
+    out: Annotated[Path, typer.Option(help="Folder of the per-variant runs (resumable).")] = Path("runs/ablation"),
+    table: Annotated[Optional[Path], typer.Option(help="Write the markdown table here (default OUT/ablation.md).")] = None,
+) -> None:
+    """Train every variant on equal budgets, evaluate each on the same held-out set, write the ablation table.
+
+    Each variant runs in OUT/<variant>/: run it again to resume, or with a larger --budget to continue.
+    """
+    names = list_variants() if variants == "all" else [v.strip() for v in variants.split(",") if v.strip()]
+    plan = AblationPlan(tuple(names), budget, data, val, val_count, seed, width, parse_size(crop), batch_size,
+                        precision, workers, str(out))  # fmt: skip
+    progress = training_progress("ablation")
+    with progress:
+        rows = run_ablation(
+            plan, events=ProgressEvents(progress),
+            on_variant=lambda name, i, n: progress.console.print(f"[bold]{name}[/] ({i + 1}/{n})"),
+        )  # fmt: skip
+    command = "ninet " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[0].endswith("ninet") else None
+    path = table or out / "ablation.md"
+    write_bytes(path, markdown_table(rows, plan, command).encode())
+    view = Table(title=f"ablation: {budget} steps each, evaluated on {plan.eval_spec()}")
+    for column in ("variant", "EPE px", "P1 %", "P3 %", "border EPE", "occ. EPE", "train min"):
+        view.add_column(column, justify="left" if column == "variant" else "right")
+    fmt = lambda v, d=3: "–" if v is None else f"{v:.{d}f}"  # noqa: E731
+    for r in rows:
+        view.add_row(r.variant, fmt(r.epe), fmt(r.p1, 2), fmt(r.p3, 2), fmt(r.border_epe), fmt(r.occ_epe), f"{r.train_seconds / 60:.1f}")
+    console.print(view)
+    console.print(f"table → {path}")
