@@ -8,6 +8,7 @@ lists as "paper vs authors' code" is a field here, so a variant is an override, 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,6 +22,11 @@ from ninet.errors import ConfigError
 WIDTHS: dict[str, float] = {"full": 1.0, "lite": 0.25}
 DEFAULT_WIDTH = "lite"
 PROPAGATIONS = ("none", "local", "nonlocal")
+#: sanity bounds: a config (from a variant file or a checkpoint's metadata) past them would build a
+#: network of absurd size or run for ever, so it is refused before anything is allocated
+MAX_DISP_LIMIT = 2048
+MAX_PROPAGATION_ITERATIONS = 64
+MAX_DYNAMIC_KERNEL = 31
 AFFINITY_NORMALISATIONS = ("paper", "nlspn")
 
 
@@ -76,14 +82,21 @@ class NINetConfig:
                 f"affinity_normalisation must be one of {', '.join(AFFINITY_NORMALISATIONS)},"
                 f" got '{self.affinity_normalisation}'"
             )
-        if self.max_disp <= 0 or self.max_disp % 8:
-            raise ConfigError(f"max_disp must be a positive multiple of 8, got {self.max_disp}")
-        if self.propagation_iterations < 1:
-            raise ConfigError(f"propagation_iterations must be ≥ 1, got {self.propagation_iterations}")
+        if self.max_disp <= 0 or self.max_disp % 8 or self.max_disp > MAX_DISP_LIMIT:
+            raise ConfigError(f"max_disp must be a positive multiple of 8 up to {MAX_DISP_LIMIT}, got {self.max_disp}")
+        if not 1 <= self.propagation_iterations <= MAX_PROPAGATION_ITERATIONS:
+            raise ConfigError(
+                f"propagation_iterations must be in 1…{MAX_PROPAGATION_ITERATIONS}, got {self.propagation_iterations}"
+            )
         if not 0.0 < self.propagation_fusion <= 1.0:
             raise ConfigError(f"propagation_fusion must be in (0, 1], got {self.propagation_fusion}")
-        if self.dynamic_kernel < 1 or self.dynamic_kernel % 2 == 0:
-            raise ConfigError(f"dynamic_kernel must be an odd positive integer, got {self.dynamic_kernel}")
+        if self.dynamic_kernel < 1 or self.dynamic_kernel % 2 == 0 or self.dynamic_kernel > MAX_DYNAMIC_KERNEL:
+            raise ConfigError(
+                f"dynamic_kernel must be an odd positive integer up to {MAX_DYNAMIC_KERNEL}, got {self.dynamic_kernel}"
+            )
+        for key in ("affinity_eps", "affinity_gamma"):
+            if not 0.0 < getattr(self, key) < math.inf:
+                raise ConfigError(f"{key} must be a positive finite number, got {getattr(self, key)}")
         if self.separate_normal_encoder and not self.normal_branch:
             raise ConfigError("separate_normal_encoder needs normal_branch = true")
         width_multiplier(self.width)  # validates

@@ -19,8 +19,10 @@ Any further top-level key (e.g. ``propagation_iterations = 2``) is a :class:`NIN
 from __future__ import annotations
 
 import functools
+import os
 import tomllib
 from importlib import resources
+from pathlib import Path
 from typing import Any
 
 from ninet.config import NINetConfig
@@ -30,14 +32,55 @@ from ninet.errors import ConfigError, UnknownVariantError
 TABLE1_ORDER = ("baseline", "r", "rd", "ra", "arl", "ldp", "ndp", "arl-ldp", "arl-ndp")
 DEFAULT_VARIANT = "arl-ndp"
 _MODULE_KEYS = ("normal_branch", "attention", "dynamic_filtering", "propagation")
+_LFS_POINTER = b"version https://git-lfs"
+
+
+#: deepest nesting of arrays and inline tables a variant record may use (it needs 2)
+MAX_NESTING = 32
+
+
+def _nesting(text: str) -> int:
+    """The deepest ``[``/``{`` nesting of TOML text, outside strings and comments (tomllib recurses per level)."""
+    depth = deepest = 0
+    quote = None
+    i = 0
+    while i < len(text):
+        c = text[i]
+        if quote:
+            if c == "\\" and quote in ('"', '"""'):
+                i += 2
+                continue
+            if text.startswith(quote, i):
+                i += len(quote)
+                quote = None
+                continue
+        elif c == "#":
+            end = text.find("\n", i)
+            i = len(text) if end < 0 else end
+            continue
+        elif c in "\"'":
+            quote = c * 3 if text.startswith(c * 3, i) else c
+            i += len(quote)
+            continue
+        elif c in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif c in "]}":
+            depth -= 1
+        i += 1
+    return deepest
 
 
 def parse_variant(text: str, source: str) -> NINetConfig:
     """Parse one variant record (TOML text) into a config; ``source`` names it in errors."""
+    if text.count("[") + text.count("{") > MAX_NESTING and _nesting(text) > MAX_NESTING:
+        raise ConfigError(f"{source}: not a variant record: arrays or tables nested more than {MAX_NESTING} deep")
     try:
         data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: not valid TOML ({exc})") from None
+    except ValueError as exc:  # TOMLDecodeError, or an integer of more than 4300 digits
+        raise ConfigError(f"{source}: not valid TOML ({str(exc)[:160]})") from None
+    except RecursionError:
+        raise ConfigError(f"{source}: not valid TOML (arrays or tables nested too deeply)") from None
     modules = data.pop("modules", None)
     if not isinstance(modules, dict):
         raise ConfigError(f"{source}: missing [modules] table")
@@ -57,13 +100,48 @@ def parse_variant(text: str, source: str) -> NINetConfig:
         raise ConfigError(f"{source}: {exc}") from None
 
 
+def decode_variant(data: bytes, source: str) -> NINetConfig:
+    """Parse a variant record from a file's bytes: an empty file, a Git LFS pointer, an HTML page or
+    bytes that are not UTF-8 are refused by name before the TOML parser sees them."""
+    if not data.strip():
+        raise ConfigError(f"{source}: empty variant file")
+    if data.startswith(_LFS_POINTER):
+        raise ConfigError(f"{source}: a Git LFS pointer, not the variant record (run 'git lfs pull')")
+    if data.lstrip(b"\xef\xbb\xbf \t\r\n")[:1] == b"<":
+        raise ConfigError(f"{source}: an HTML/XML page (a failed download?), not a TOML variant record")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{source}: not UTF-8 text (byte {exc.start}), not a TOML variant record") from None
+    return parse_variant(text.removeprefix("\ufeff"), source)
+
+
+def read_variant(path: str | os.PathLike) -> NINetConfig:
+    """Read one variant file (a TOML record like ``variants/arl-ndp.toml``) into a config.
+
+    Raises:
+        ConfigError: one line starting with the path: missing file, a directory, unreadable,
+        empty, a Git LFS pointer, an HTML page, not UTF-8, not TOML, or not a valid record.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a directory, expected a variant .toml file")
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file (expected a variant .toml file)") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    return decode_variant(data, str(path))
+
+
 @functools.cache
 def _registry() -> dict[str, NINetConfig]:
     found: dict[str, NINetConfig] = {}
     for entry in resources.files("ninet.variants").iterdir():
         if not entry.name.endswith(".toml"):
             continue
-        config = parse_variant(entry.read_text(encoding="utf-8"), f"variants/{entry.name}")
+        config = decode_variant(entry.read_bytes(), f"variants/{entry.name}")
         if entry.name != f"{config.name}.toml":
             raise ConfigError(f"variants/{entry.name}: name '{config.name}' does not match the file name")
         found[config.name] = config

@@ -138,7 +138,7 @@ _OPEN3D_CHILD = r"""
 import sys
 import numpy as np
 import open3d as o3d
-data = np.load(sys.argv[1])
+data = np.load(sys.argv[1], allow_pickle=False)
 height, width = (int(v) for v in data["size"])
 renderer = o3d.visualization.rendering.OffscreenRenderer(width, height)
 try:
@@ -190,7 +190,7 @@ def _render_open3d(points, colors, intrinsic, extrinsic, size, point_size) -> np
             lines = [line for line in (child.stderr or "").splitlines() if line.strip()]
             reason = lines[-1] if lines else f"exit code {child.returncode}"
             raise NinetError(f"Open3D offscreen renderer failed: {reason}")
-        image = np.load(result)
+        image = np.load(result, allow_pickle=False)
     if image.shape != (*size, 3) or image.dtype != np.uint8:
         raise NinetError(f"Open3D offscreen renderer returned {image.dtype} {image.shape}, expected uint8 {(*size, 3)}")
     return image

@@ -70,5 +70,5 @@ def load_training_state(path: str | Path) -> dict[str, Any]:
         raise CheckpointError(f"{path}: not a ninet training-state file")
     try:
         return _decode(json.loads(header[STATE_KEY]), tensors)
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError, RecursionError) as exc:
         raise CheckpointError(f"{path}: corrupt training-state skeleton ({exc})") from None

@@ -30,7 +30,8 @@ def check_command(
         print_json(check_dataset(spec, split, samples))
         return
     columns = (TextColumn("checking pairs"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
-    with Progress(*columns, console=err_console, transient=True) as bar:
+    # off when stderr is not a terminal: rich would leave an empty line there, before any error line
+    with Progress(*columns, console=err_console, transient=True, disable=not err_console.is_terminal) as bar:
         task = bar.add_task("check", total=None)
         report = check_dataset(spec, split, samples, progress=lambda: bar.advance(task))
     table = Table(title=f"ninet data check {spec}")

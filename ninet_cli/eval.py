@@ -102,7 +102,8 @@ def eval_command(
             TimeElapsedColumn(),
             TimeRemainingColumn(),
         )
-        with Progress(*columns, console=err_console, transient=True) as bar:
+        # off when stderr is not a terminal: rich would leave an empty line there, before any error line
+        with Progress(*columns, console=err_console, transient=True, disable=not err_console.is_terminal) as bar:
             task = bar.add_task("eval", total=None)
             report = evaluate(
                 spec, **options, progress=lambda done, total: bar.update(task, completed=done, total=total)

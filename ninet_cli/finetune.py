@@ -8,6 +8,7 @@ from typing import Annotated, Optional
 import typer
 from rich.table import Table
 
+from ninet.checkpoint import read_metadata
 from ninet.train.finetune import finetune
 from ninet_cli._util import console
 from ninet_cli._util import parse_size
@@ -30,6 +31,7 @@ def finetune_command(
     name: Annotated[str, typer.Option(help="Run name.")] = "finetune",
 ) -> int:
     """Fine-tune on KITTI: D1-all and EPE on the held-out split after each stage; each stage's best kept."""
+    read_metadata(from_)  # a missing, foreign or pickle file → one error line, before the progress bar is drawn
     with training_progress("fine-tuning") as progress:
         results = finetune(
             from_, kitti2012, kitti2015, out=out, name=name, normals=normals, events=ProgressEvents(progress),

@@ -28,7 +28,7 @@ def info_command(
     table.add_column("value")
     for key in ("variant", "created", "format_version", "tensors", "values"):
         table.add_row(key, str(meta.get(key)))
-    for key, value in meta["versions"].items():
+    for key, value in (meta.get("versions") or {}).items():
         table.add_row(f"{key} version", str(value))
     for key, value in meta["config"].items():
         table.add_row(f"config.{key}", str(value))

@@ -17,7 +17,7 @@ def image_size(path: Path) -> tuple[int, int]:
     """(width, height) of an image: from the PNG header when it is a PNG, else by decoding it."""
     with open(path, "rb") as handle:
         head = handle.read(24)
-    if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
+    if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR" and len(head) == 24:
         return struct.unpack(">II", head[16:24])
     from ninet import io
 

@@ -53,8 +53,10 @@ def scan_two_folders(root: Path) -> tuple[list[PairRecord], list[str]]:
         relative = left_dir.relative_to(root)
         disp_dirs = _sibling_trees(root, relative, ("disp", "gt")) if len(relative.parts) > 1 else []
         occ_dirs = _sibling_trees(root, relative, ("occ",)) if len(relative.parts) > 1 else []
-        rights = images_by_stem(right_dir)
-        for stem, left in images_by_stem(left_dir).items():
+        rights, lefts = images_by_stem(right_dir), images_by_stem(left_dir)
+        problems += [f"{left_dir / right.name}: missing left view of {right}" for stem, right in rights.items()
+                     if stem not in lefts]  # fmt: skip
+        for stem, left in lefts.items():
             if stem not in rights:
                 problems.append(f"{right_dir / left.name}: missing right view of {left}")
                 continue

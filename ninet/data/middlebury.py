@@ -37,11 +37,46 @@ def _first_existing(folder: Path, name: str) -> Path:
     return folder / name
 
 
+def read_scales(path: Path) -> dict[str, tuple[str, str, str, float]]:
+    """A ``scales.json``: scene → ``{"left": NAME, "right": NAME, "gt": {NAME: SCALE, …}}`` (other keys and
+    entries without ``"gt"`` are notes) as scene → ``(left, right, first ground truth, its scale)``.
+
+    Raises:
+        DataError: the file is unreadable, not JSON, or an entry with ``"gt"`` lacks a left/right name
+        or a positive scale (names the scene).
+    """
+    from ninet.io._files import read_bytes
+
+    path, data = read_bytes(path, "scales.json")
+    try:
+        table = json.loads(data.decode("utf-8-sig"))
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        from ninet.io._files import describe_start
+
+        raise DataError(f"{path}: not a JSON scale table ({type(exc).__name__}): {describe_start(data)}") from None
+    if not isinstance(table, dict):
+        raise DataError(f"{path}: expected a JSON object of scenes, got a {type(table).__name__}")
+    scales = {}
+    for scene, entry in table.items():
+        if not isinstance(entry, dict) or "gt" not in entry:
+            continue  # notes such as "_note"
+        left, right, gt = entry.get("left"), entry.get("right"), entry["gt"]
+        if not (isinstance(left, str) and left.split() and isinstance(right, str) and right.split()):
+            raise DataError(f"{path}: scene {scene!r} needs \"left\" and \"right\" file names")
+        if not isinstance(gt, dict) or not gt:
+            raise DataError(f"{path}: scene {scene!r}: \"gt\" must map a ground-truth file name to its scale")
+        gt_name, scale = next(iter(gt.items()))
+        if "\0" in left + right + gt_name:
+            raise DataError(f"{path}: scene {scene!r}: a file name holds a NUL character")
+        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not 0 < scale < float("inf"):
+            raise DataError(f"{path}: scene {scene!r}: the scale of {gt_name!r} must be positive, got {scale!r}")
+        scales[scene] = (left.split()[0], right.split()[0], gt_name, float(scale))
+    return scales
+
+
 def _classic_entry(scene: Path, overrides: dict) -> tuple[str, str, str, float] | None:
     if scene.name in overrides:
-        entry = overrides[scene.name]
-        gt_name, scale = next(iter(entry["gt"].items()))
-        return entry["left"].split()[0], entry["right"].split()[0], gt_name, float(scale)
+        return overrides[scene.name]
     match = re.fullmatch(r"([a-z0-9]+?)([FHQ]?)", scene.name)
     if match and match.group(1) in CLASSIC_SCENES:
         left, right, gt, scale = CLASSIC_SCENES[match.group(1)]
@@ -51,10 +86,13 @@ def _classic_entry(scene: Path, overrides: dict) -> tuple[str, str, str, float] 
     return None
 
 
-def _classic_record(scene: Path, entry: tuple[str, str, str, float]) -> tuple[PairRecord | None, list[str]]:
+def _classic_record(
+    scene: Path, entry: tuple[str, str, str, float], named_by: Path | None = None
+) -> tuple[PairRecord | None, list[str]]:
     left_name, right_name, gt_name, scale = entry
     left, right, gt = _first_existing(scene, left_name), _first_existing(scene, right_name), scene / gt_name
-    missing = [f"{p}: missing" for p in (left, right) if not p.exists()]
+    why = f" (named in {named_by})" if named_by is not None else ""
+    missing = [f"{p}: missing{why}" for p in (left, right) if not p.exists()]
     if missing:
         return None, missing
     masks = {m: scene / "eval_v2" / f"{m}.png" for m in EVAL_MASKS if (scene / "eval_v2" / f"{m}.png").exists()}
@@ -99,22 +137,25 @@ def scan_middlebury(root: Path) -> tuple[list[PairRecord], list[str]]:
     """Every Middlebury scene folder at ``root`` or up to two levels below it."""
     if not root.is_dir():
         raise DataError(f"{root}: not a folder")
-    overrides = json.loads((root / "scales.json").read_text()) if (root / "scales.json").exists() else {}
-    overrides = {k: v for k, v in overrides.items() if isinstance(v, dict) and "gt" in v}
+    overrides = read_scales(root / "scales.json") if (root / "scales.json").exists() else {}
     candidates = [root, *sorted(p for p in root.iterdir() if p.is_dir()), *sorted(p for p in root.glob("*/*") if p.is_dir())]
     records, problems = [], []
     for scene in candidates:
         if (scene / "im0.png").exists() and (scene / "im1.png").exists():
             record, issues = _record_2014(scene)
         elif (entry := _classic_entry(scene, overrides)) is not None:
-            record, issues = _classic_record(scene, entry)
+            record, issues = _classic_record(scene, entry, root / "scales.json" if scene.name in overrides else None)
         else:
             continue
         problems += issues
         if record is not None:
             records.append(record)
     if not records:
-        raise DataError(f"{root}: no Middlebury scene folders (im0.png + im1.png, or a 2001/2003 scene such as tsukuba/, teddy/)")
+        found = f"; {len(problems)} problem(s), the first: {problems[0]}" if problems else ""
+        raise DataError(
+            f"{root}: no Middlebury scene folders (im0.png + im1.png, or a 2001/2003 scene such as tsukuba/, teddy/)"
+            + found
+        )
     return records, problems
 
 

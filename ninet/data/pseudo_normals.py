@@ -8,7 +8,10 @@ Loss weights: 1.5 on M, 1.0 off M on E_index, 0.5 elsewhere.
 
 from __future__ import annotations
 
+import zipfile
+import zlib
 from pathlib import Path
+from tokenize import TokenError
 from typing import Any, Callable
 
 import numpy as np
@@ -97,14 +100,27 @@ def write_pseudo_normals(path: Path, fused: dict[str, np.ndarray], teacher: str)
 
 def read_pseudo_normals(path: Path, size: tuple[int, int]) -> dict[str, Any]:
     """Read a cached frame: ``normals`` (H, W, 3), ``normal_valid`` (H, W), ``normal_weight`` (H, W)."""
+    expected = {"normals": (*size, 3), "normal_weight": tuple(size)}
     try:
+        with zipfile.ZipFile(path) as archive:
+            for name, shape in expected.items():  # the .npy headers first: shapes are checked before allocating
+                with archive.open(f"{name}.npy") as member:
+                    version = np.lib.format.read_magic(member)
+                    if version == (1, 0):
+                        declared, _, dtype = np.lib.format.read_array_header_1_0(member)
+                    else:
+                        declared, _, dtype = np.lib.format.read_array_header_2_0(member)
+                if declared != shape or dtype.kind != "f":
+                    raise DataError(
+                        f"{path}: pseudo normals are {dtype} {declared}, the images need {shape}; "
+                        "recompute with ninet pseudo-normals"
+                    )
         with np.load(path, allow_pickle=False) as data:
             normals = data["normals"].astype(np.float32)
             weight = data["normal_weight"].astype(np.float32)
-    except (OSError, ValueError, KeyError) as exc:
+    except (OSError, ValueError, KeyError, EOFError, SyntaxError, RecursionError, TokenError, zipfile.BadZipFile,
+            zlib.error) as exc:  # fmt: skip
         raise DataError(f"{path}: unreadable pseudo-normal cache ({exc}); recompute with ninet pseudo-normals") from None
-    if normals.shape != (*size, 3) or weight.shape != size:
-        raise DataError(f"{path}: pseudo normals are {normals.shape[:2]}, the images {size}; recompute with ninet pseudo-normals")
     return {"normals": normals, "normal_valid": weight > 0, "normal_weight": weight}
 
 

@@ -3,18 +3,24 @@
 Every reader in :mod:`ninet.io` goes through :func:`read_bytes` (missing file, directory, empty
 file, unreadable file) and, when the content is not what it expected, says what it found with
 :func:`describe_start` (an HTML error page, a Git LFS pointer, a PNG where a PFM was expected, …).
-Writers go through :func:`write_bytes` (parent folders created, ``OSError`` → ``DataError``).
+Images go through :func:`decode_image`, which checks the size a header declares against the file
+before OpenCV allocates anything and keeps the native decoders' messages off stderr. Writers go
+through :func:`write_bytes` (parent folders created, ``OSError`` → ``DataError``).
 """
 
 from __future__ import annotations
 
 import os
+import re
+import tempfile
+import threading
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from ninet.errors import DataError
+from ninet.io._headers import Declared, declared_size
 
 LFS_POINTER = b"version https://git-lfs"
 
@@ -83,18 +89,90 @@ def preview(data: bytes, size: int = 16) -> str:
 def decode_image(path: Path, data: bytes, what: str) -> np.ndarray:
     """Decode ``data`` with ``cv2.imdecode(..., IMREAD_UNCHANGED)``: the stored bit depth and channels, BGR(A) order.
 
+    The size a PNG, JPEG or PNM header declares is checked against the file's length first
+    (:mod:`ninet.io._headers`), so a corrupt header never makes OpenCV allocate a huge image; a
+    JPEG declaring far more pixels than its bytes usually hold is test-decoded at 1/8 scale first.
+    What libpng, libjpeg or OpenCV print while decoding is kept off stderr and, for a file that
+    does not decode, quoted in the message.
+
     Raises:
-        DataError: the file is not an image OpenCV can decode (says what it looks like).
+        DataError: the file is not an image OpenCV can decode (says what it looks like), declares
+        more pixels than it can hold, or is a JPEG whose data ends before the image does.
     """
+    declared = declared_size(data)
+    if declared is not None and len(data) < declared.min_bytes:
+        raise DataError(
+            f"{path}: cannot decode as {what}: a {declared.format} image that is truncated or corrupt: its header "
+            f"declares {declared.width}×{declared.height}, which needs at least {declared.min_bytes} bytes "
+            f"({declared.rule}), but the file has {len(data)}"
+        )
+    buffer = np.frombuffer(data, dtype=np.uint8)
     try:
-        image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+        suspicious = declared is not None and declared.decoded_bytes > _JPEG_PRECHECK_RATIO * len(data)
+        if suspicious and declared.format == "JPEG":  # decode 1/64 of the pixels first: cheap even if the header lies
+            _, notes = _imdecode(buffer, cv2.IMREAD_REDUCED_GRAYSCALE_8)
+            _refuse_short_jpeg(path, what, declared, notes)
+        image, notes = _imdecode(buffer, cv2.IMREAD_UNCHANGED)
     except cv2.error as error:  # OpenCV raises for some malformed headers instead of returning None
         raise DataError(f"{path}: cannot decode as {what}: {describe_start(data)} ({len(data)} bytes)") from error
     if image is None:
         found = describe_start(data)
         hint = " that is truncated or corrupt" if found.startswith(("a PNG", "a JPEG", "a PGM", "a PPM")) else ""
-        raise DataError(f"{path}: cannot decode as {what}: {found}{hint} ({len(data)} bytes)")
+        note = _decoder_note(notes)
+        note = f"; {note}" if note else ""
+        raise DataError(f"{path}: cannot decode as {what}: {found}{hint} ({len(data)} bytes){note}")
+    if declared is not None and declared.format == "JPEG":
+        _refuse_short_jpeg(path, what, declared, notes)
     return image
+
+
+#: declared pixels per file byte above which a JPEG is test-decoded at 1/8 scale first (photos: ≈ 3–15)
+_JPEG_PRECHECK_RATIO = 16
+_JPEG_SHORT = "premature end of data segment"
+#: one process-wide lock: file descriptor 2 is redirected while a decoder runs
+_NATIVE_LOCK = threading.Lock()
+
+
+def _imdecode(buffer: np.ndarray, flags: int) -> tuple[np.ndarray | None, str]:
+    """``cv2.imdecode(buffer, flags)`` and what the native decoders wrote to stderr meanwhile."""
+    with _NATIVE_LOCK:
+        try:
+            sink = tempfile.TemporaryFile()
+        except OSError:  # no writable temporary folder: decode without capturing
+            return cv2.imdecode(buffer, flags), ""
+        with sink:
+            try:
+                saved = os.dup(2)
+            except OSError:  # no stderr to protect
+                return cv2.imdecode(buffer, flags), ""
+            try:
+                os.dup2(sink.fileno(), 2)
+                image = cv2.imdecode(buffer, flags)
+            finally:
+                os.dup2(saved, 2)
+                os.close(saved)
+            sink.seek(0)
+            return image, sink.read(4096).decode("utf-8", "replace")
+
+
+def _decoder_note(notes: str) -> str:
+    """The last line a decoder printed, shortened: ``"libpng: Not enough image data"``."""
+    lines = [line.strip() for line in notes.splitlines() if line.strip()]
+    if not lines:
+        return ""
+    line = lines[-1]
+    opencv = re.search(r"error: \(-?\d+:[^)]*\) (.*?)(?: in function|$)", line)
+    if opencv:
+        line = f"OpenCV: {opencv.group(1)}"
+    return line.replace("libpng error: ", "libpng: ")[:160]
+
+
+def _refuse_short_jpeg(path: Path, what: str, declared: Declared, notes: str) -> None:
+    if _JPEG_SHORT in notes:
+        raise DataError(
+            f"{path}: cannot decode as {what}: a JPEG image that is truncated or corrupt: its data ends before the "
+            f"{declared.width}×{declared.height} image its header declares (libjpeg: {_JPEG_SHORT})"
+        )
 
 
 def describe_image(image: np.ndarray) -> str:

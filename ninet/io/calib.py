@@ -19,6 +19,7 @@ KITTI (``KEY: numbers`` lines): the object files (``P0`` … ``P3``, ``R0_rect``
 
 from __future__ import annotations
 
+import math
 import os
 import re
 from dataclasses import dataclass, field
@@ -29,6 +30,8 @@ import numpy as np
 from ninet.errors import DataError
 from ninet.io._files import LFS_POINTER, describe_start, read_bytes
 
+#: largest image side (and ndisp) accepted, as for PFM headers
+_MAX_SIDE = 100_000
 _MIDDLEBURY_REQUIRED = ("cam0", "cam1", "doffs", "baseline", "width", "height")
 _MIDDLEBURY_KNOWN = (*_MIDDLEBURY_REQUIRED, "ndisp", "vmin", "vmax")
 #: KITTI keys of the left (2) and right (3) colour cameras' rectified projections, by file style
@@ -167,26 +170,39 @@ def _text(path: Path, data: bytes, what: str) -> str:
 
 def _float(path: Path, key: str, value: str) -> float:
     try:
-        return float(value)
+        number = float(value)
     except ValueError:
-        raise DataError(f"{path}: {key} is not a number: {value!r}") from None
+        raise DataError(f"{path}: {key} is not a number: {value[:60]!r}") from None
+    if not math.isfinite(number):
+        raise DataError(f"{path}: {key} is not a finite number: {value[:60]!r}")
+    return number
 
 
 def _int(path: Path, key: str, value: str) -> int:
     number = _float(path, key, value)
     if not number.is_integer():
-        raise DataError(f"{path}: {key} is not an integer: {value!r}")
+        raise DataError(f"{path}: {key} is not an integer: {value[:60]!r}")
     return int(number)
+
+
+def _positive_int(path: Path, key: str, value: str) -> int:
+    number = _int(path, key, value)
+    if not 0 < number <= _MAX_SIDE:
+        raise DataError(f"{path}: {key} must be a positive integer up to {_MAX_SIDE}, got {number:g}")
+    return number
 
 
 def _matrix3(path: Path, key: str, value: str) -> np.ndarray:
     rows = [row.replace(",", " ").split() for row in value.strip().strip("[]").split(";")]
     if len(rows) != 3 or any(len(row) != 3 for row in rows):
-        raise DataError(f"{path}: {key} is not a 3×3 matrix '[a b c; d e f; g h i]': {value!r}")
+        raise DataError(f"{path}: {key} is not a 3×3 matrix '[a b c; d e f; g h i]': {value[:80]!r}")
     try:
-        return _frozen(np.array([[float(x) for x in row] for row in rows], dtype=np.float64))
+        matrix = np.array([[float(x) for x in row] for row in rows], dtype=np.float64)
     except ValueError:
-        raise DataError(f"{path}: {key} has a non-numeric entry: {value!r}") from None
+        raise DataError(f"{path}: {key} has a non-numeric entry: {value[:80]!r}") from None
+    if not np.isfinite(matrix).all():
+        raise DataError(f"{path}: {key} has a non-finite entry (NaN or inf): {value[:80]!r}")
+    return _frozen(matrix)
 
 
 def _parse_middlebury(path: Path, text: str) -> MiddleburyCalib:
@@ -211,9 +227,9 @@ def _parse_middlebury(path: Path, text: str) -> MiddleburyCalib:
         cam1=_matrix3(path, "cam1", entries["cam1"]),
         doffs=_float(path, "doffs", entries["doffs"]),
         baseline=_float(path, "baseline", entries["baseline"]),
-        width=_int(path, "width", entries["width"]),
-        height=_int(path, "height", entries["height"]),
-        ndisp=optional("ndisp", _int),
+        width=_positive_int(path, "width", entries["width"]),
+        height=_positive_int(path, "height", entries["height"]),
+        ndisp=optional("ndisp", _positive_int),
         vmin=optional("vmin", _float),
         vmax=optional("vmax", _float),
         extra={key: value for key, value in entries.items() if key not in _MIDDLEBURY_KNOWN},
@@ -263,6 +279,10 @@ def _parse_kitti(path: Path, text: str) -> KittiCalib:
             raise DataError(f"{path}: KITTI calibration lacks {name} (looked for {' or '.join(keys)})")
         if entries[key].shape != (3, 4):
             raise DataError(f"{path}: {key} must hold 12 numbers (a 3×4 projection), got {entries[key].size}")
+        if not np.isfinite(entries[key]).all():
+            raise DataError(f"{path}: {key} has a non-finite entry (NaN or inf)")
+        if entries[key][0, 0] <= 0:
+            raise DataError(f"{path}: {key} has a focal length of {entries[key][0, 0]:g}, expected a positive one")
         projections[name] = entries.pop(key)
     return KittiCalib(P2=projections["P2"], P3=projections["P3"], extra=entries)
 
@@ -302,9 +322,10 @@ def read_calib(path: str | os.PathLike) -> MiddleburyCalib | KittiCalib:
     """
     path, data = read_bytes(path, "calibration")
     text = _text(path, data, "calibration file")
-    if re.search(r"^\s*cam0\s*=", text, re.MULTILINE):
+    lines = text.splitlines()  # the parsers' own line splitting (which also breaks at \v, \f, \x1c…)
+    if any(re.match(r"\s*cam0\s*=", line) for line in lines):
         return _parse_middlebury(path, text)
-    if re.search(r"^\s*(P2|P_rect_02)\s*:", text, re.MULTILINE):
+    if any(re.match(r"\s*(P2|P_rect_02)\s*:", line) for line in lines):
         return _parse_kitti(path, text)
     raise DataError(
         f"{path}: not a recognised calibration file: no 'cam0=' line (Middlebury/ETH3D calib.txt) "

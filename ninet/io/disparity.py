@@ -6,6 +6,7 @@ import io
 import math
 import os
 from pathlib import Path
+from tokenize import TokenError
 
 import numpy as np
 
@@ -72,7 +73,7 @@ def _read_npy(path: Path) -> np.ndarray:
         version = np.lib.format.read_magic(stream)
         read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
         shape, fortran_order, dtype = read_header(stream)
-    except Exception as error:  # numpy's header parser raises ValueError, SyntaxError, TokenError, …
+    except (ValueError, SyntaxError, TokenError, RecursionError, EOFError) as error:  # numpy's header parser's errors
         if not data.startswith(b"\x93NUMPY"):
             raise DataError(f"{path}: not a NumPy .npy file: {describe_start(data)}") from None
         raise DataError(f"{path}: bad .npy header: {error}") from None

@@ -6,23 +6,10 @@ import pytest
 
 from ninet.io import KittiCalib, MiddleburyCalib, read_calib, read_kitti_calib, read_middlebury_calib
 from tests.io.helpers import raises_data_error
+from tests.samples import MIDDLEBURY_2014
 
 KITTI_OBJECT = "kitti_calib/object/training/calib/000000.txt"
 
-# Middlebury 2014 style (Adirondack-like numbers), every optional key present
-MIDDLEBURY_2014 = """cam0=[3997.684 0 1176.728; 0 3997.684 1011.728; 0 0 1]
-cam1=[3997.684 0 1307.839; 0 3997.684 1011.728; 0 0 1]
-doffs=131.111
-baseline=193.001
-width=2964
-height=1988
-ndisp=280
-isint=0
-vmin=31
-vmax=257
-dyavg=0.918
-dymax=1.516
-"""
 
 # KITTI raw calib_cam_to_cam.txt layout (2011_09_26), as the raw-data devkit ships it
 KITTI_CAM_TO_CAM = """calib_time: 09-Jan-2012 13:57:47
