@@ -154,18 +154,15 @@ def run_bench(
     if height < 32 or width_px < 32:
         raise ConfigError(f"--size {height}x{width_px}: both sides must be at least 32 pixels")
     config = get_config(variant, width=width)
-    bundled = bundled_variant()
-    if checkpoint is None and bundled is not None and bundled == (config.name, config.width):
-        predictor = Predictor(None, device=device, precision=precision, threads=threads, compile_mode=compile_mode)
-        weights = "bundled default"
-    elif checkpoint is not None:
-        predictor = Predictor(checkpoint, device=device, precision=precision, threads=threads, compile_mode=compile_mode)
-        weights = str(checkpoint)
-        config = predictor.model.config
+    if checkpoint is not None:
+        weights, untrained = str(checkpoint), None
+    elif bundled_variant() == (config.name, config.width):
+        weights, untrained = "bundled default", None
     else:
-        predictor = Predictor(None, variant=variant, width=width, device=device, precision=precision,
-                              threads=threads, compile_mode=compile_mode)  # fmt: skip
-        weights = "untrained"
+        weights, untrained = "untrained", variant
+    predictor = Predictor(checkpoint, variant=untrained, width=width, device=device, precision=precision,
+                          threads=threads, compile_mode=compile_mode)  # fmt: skip
+    config = predictor.model.config
     left, right = _bench_pair(height, width_px)
     dev = predictor.device
     if dev.type == "cuda":
