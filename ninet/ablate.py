@@ -36,6 +36,8 @@ class AblationPlan:
     precision: str = "auto"
     workers: int = 0
     out: str = "runs/ablation"
+    #: lr milestones as fractions of the run (None: the paper's, scaled to the budget)
+    milestones: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         from ninet.registry import get_config
@@ -47,6 +49,17 @@ class AblationPlan:
         for name in self.variants:
             get_config(name)  # unknown names → the known ones
         self.variants, self.crop = tuple(self.variants), tuple(self.crop)
+        if self.milestones is not None:
+            self.milestones = tuple(self.milestones)
+
+    def schedule_text(self) -> str:
+        """The lr schedule in words, as the table header states it."""
+        from ninet.train.config import TrainConfig
+
+        milestones = self.milestones or TrainConfig.milestones
+        steps = "/".join(f"{m * 100:.0f}" for m in milestones)
+        whose = "" if self.milestones else "the paper's milestones scaled to the budget: "
+        return f"lr 1e-3, {whose}×0.4 / ×0.1 / ×0.04 from {steps} % of the steps"
 
     def eval_spec(self) -> str:
         """The held-out set: ``val`` or ``val_count`` synthetic scenes of the validation seed range at 2× the crop."""
@@ -87,6 +100,9 @@ def _train_variant(plan: AblationPlan, name: str, events: Any) -> tuple[Path, in
     start = time.perf_counter()
     if (run / CONFIG).is_file():
         config = TrainConfig.load(run / CONFIG)
+        if plan.milestones is not None and tuple(plan.milestones) != tuple(config.milestones):
+            raise ConfigError(f"{run}: trained with --milestones {','.join(map(str, config.milestones))}; "
+                              "an ablation keeps one schedule (use a new --out)")  # fmt: skip
         config.steps, config.epochs = plan.budget, None
         trainer = Trainer(config, run_path=run, resume=True, events=events, handle_signals=True)
     else:
@@ -94,7 +110,7 @@ def _train_variant(plan: AblationPlan, name: str, events: Any) -> tuple[Path, in
             variant=name, width=plan.width, data=plan.data, steps=plan.budget, batch_size=plan.batch_size,
             crop=plan.crop, seed=plan.seed, precision=plan.precision, workers=plan.workers,
             val_every=max(1, plan.budget // 4), checkpoint_every=max(1, min(100, plan.budget // 4)),
-            out=plan.out, name=name,
+            out=plan.out, name=name, **({"milestones": plan.milestones} if plan.milestones else {}),
         )  # fmt: skip
         trainer = Trainer(config, events=events, handle_signals=True)
     result = trainer.fit()
@@ -155,7 +171,7 @@ def markdown_table(rows: list[AblationRow], plan: AblationPlan, command: str | N
     mark = lambda on: "✓" if on else "–"  # noqa: E731
     lines = [
         f"Budget: {plan.budget} steps per variant, batch {plan.batch_size}, crop {plan.crop[0]}×{plan.crop[1]}, "
-        f"width {plan.width}, seed {plan.seed}, data `{plan.data}`; evaluated on `{plan.eval_spec()}` (fp32, each run's last checkpoint).",
+        f"width {plan.width}, seed {plan.seed}, {plan.schedule_text()}, data `{plan.data}`; evaluated on `{plan.eval_spec()}` (fp32, each run's last checkpoint).",
         "",
         "| variant | paper row | normals | attention | dyn. filter | propagation | EPE px | P1 % | P3 % | border EPE | occ. EPE | train min | paper EPE / P1 / P3 (Scene Flow) |",
         "|---|---|:-:|:-:|:-:|:-:|---:|---:|---:|---:|---:|---:|---|",

@@ -12,7 +12,6 @@ import json
 import math
 import os
 import platform
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -23,6 +22,7 @@ from safetensors.torch import save_file
 
 from ninet.config import NINetConfig
 from ninet.errors import CheckpointError, ConfigError
+from ninet.io._files import atomic_write  # noqa: F401  (the one atomic writer; training_state imports it from here)
 
 FORMAT_VERSION = 1
 METADATA_KEY = "ninet"
@@ -33,29 +33,6 @@ def _versions() -> dict[str, str]:
     from ninet import __version__
 
     return {"ninet": __version__, "torch": torch.__version__, "python": platform.python_version()}
-
-
-def atomic_write(path: Path, write) -> None:
-    """Call ``write(tmp_path)``, fsync, then rename over ``path``: a reader never sees a torn file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a checkpoint is an ordinary file
-        with open(tmp, "rb+") as handle:
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-        dir_fd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def save_checkpoint(path: str | Path, model: torch.nn.Module, metrics: dict[str, Any] | None = None, **info: Any) -> Path:

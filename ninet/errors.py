@@ -8,7 +8,13 @@ from __future__ import annotations
 
 
 class NinetError(Exception):
-    """Base class of every error ninet raises for bad input or configuration."""
+    """Base class of every error ninet raises for bad input or configuration.
+
+    ``exit_code`` is what ``ninet`` exits with after printing the one line: 2 (bad input) unless a
+    subclass says otherwise.
+    """
+
+    exit_code = 2
 
 
 class UnknownVariantError(NinetError, KeyError):
@@ -41,3 +47,9 @@ class DataError(NinetError):
 
 class OnnxError(NinetError):
     """An ONNX export that cannot be written, read, run, or does not match PyTorch (``ninet.export``)."""
+
+
+class DistributedError(NinetError):
+    """A multi-process job that cannot go on: a peer died or hung past the process-group timeout (exit 1)."""
+
+    exit_code = 1

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -289,37 +288,6 @@ def _to_o3d(cloud: PointCloud):
     return pcd
 
 
-def _temporary(path: Path) -> Path:
-    """A new empty file beside ``path`` with the same extension (``.cloud.ply.abc123.ply``)."""
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        handle, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
-    except OSError as error:
-        raise DataError(f"{path}: cannot write: {error.strerror or error}") from error
-    os.close(handle)
-    try:  # mkstemp makes the file 0600; give it the mode a plain open() would (or the replaced file's)
-        mode = path.stat().st_mode & 0o777 if path.exists() else 0o666 & ~_umask()
-        os.chmod(name, mode)
-    except OSError:
-        pass
-    return Path(name)
-
-
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-def _commit(temporary: Path, path: Path) -> Path:
-    try:
-        os.replace(temporary, path)
-    except OSError as error:
-        temporary.unlink(missing_ok=True)
-        raise DataError(f"{path}: cannot write: {error.strerror or error}") from error
-    return path
-
-
 def check_cloud_path(path: str | os.PathLike) -> Path:
     """``Path(path)`` if its extension is one :func:`write_point_cloud` writes, else DataError."""
     path = Path(path)
@@ -348,16 +316,17 @@ def write_point_cloud(path: str | os.PathLike, cloud: PointCloud) -> Path:
     path = check_cloud_path(path)
     if len(cloud) == 0:
         raise DataError(f"{path}: the point cloud is empty (every pixel was filtered out); nothing written")
-    temporary = _temporary(path)
-    try:
-        ok = o3d.io.write_point_cloud(str(temporary), _to_o3d(cloud), write_ascii=False)
-    except Exception as error:  # Open3D raises RuntimeError for some I/O failures
-        temporary.unlink(missing_ok=True)
-        raise DataError(f"{path}: cannot write the point cloud: {error}") from error
-    if not ok:
-        temporary.unlink(missing_ok=True)
-        raise DataError(f"{path}: Open3D could not write the point cloud")
-    return _commit(temporary, path)
+    from ninet.io._files import atomic_write
+
+    def write(temporary: Path) -> None:
+        try:
+            ok = o3d.io.write_point_cloud(str(temporary), _to_o3d(cloud), write_ascii=False)
+        except Exception as error:  # Open3D raises RuntimeError for some I/O failures
+            raise DataError(f"{path}: cannot write the point cloud: {error}") from error
+        if not ok:
+            raise DataError(f"{path}: Open3D could not write the point cloud")
+
+    return atomic_write(path, write, suffix=path.suffix)  # Open3D picks the format by the extension
 
 
 def summary(cloud: PointCloud) -> dict:

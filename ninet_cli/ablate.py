@@ -14,7 +14,7 @@ from ninet.ablate import AblationPlan, markdown_table, run_ablation
 from ninet.io._files import write_bytes
 from ninet.registry import list_variants
 from ninet_cli._util import console, parse_size
-from ninet_cli.train import ProgressEvents, training_progress
+from ninet_cli.train import ProgressEvents, parse_milestones, training_progress
 
 
 def ablate_command(
@@ -30,6 +30,7 @@ def ablate_command(
     precision: Annotated[str, typer.Option(help="auto | fp32 | bf16 | fp16.")] = "auto",
     workers: Annotated[int, typer.Option(help="Data-loader worker processes.", min=0)] = 0,
     out: Annotated[Path, typer.Option(help="Folder of the per-variant runs (resumable).")] = Path("runs/ablation"),
+    milestones: Annotated[Optional[str], typer.Option(help="lr milestones as fractions of the budget, e.g. 0.6,0.8,0.9 (default: the paper's, scaled).")] = None,
     table: Annotated[Optional[Path], typer.Option(help="Write the markdown table here (default OUT/ablation.md).")] = None,
 ) -> None:
     """Train every variant on equal budgets, evaluate each on the same held-out set, write the ablation table.
@@ -38,13 +39,17 @@ def ablate_command(
     """
     names = list_variants() if variants == "all" else [v.strip() for v in variants.split(",") if v.strip()]
     plan = AblationPlan(tuple(names), budget, data, val, val_count, seed, width, parse_size(crop), batch_size,
-                        precision, workers, str(out))  # fmt: skip
+                        precision, workers, str(out), parse_milestones(milestones))  # fmt: skip
     progress = training_progress("ablation")
-    with progress:
-        rows = run_ablation(
-            plan, events=ProgressEvents(progress),
-            on_variant=lambda name, i, n: progress.console.print(f"[bold]{name}[/] ({i + 1}/{n})"),
-        )  # fmt: skip
+    try:
+        with progress:
+            rows = run_ablation(
+                plan, events=ProgressEvents(progress),
+                on_variant=lambda name, i, n: progress.console.print(f"[bold]{name}[/] ({i + 1}/{n})"),
+            )  # fmt: skip
+    except InterruptedError as stop:  # Ctrl-C / SIGTERM: that variant checkpointed; the same command resumes
+        console.print(f"{stop}; rerun the same ninet ablate command to resume")
+        raise typer.Exit(3 if "training diverged" in str(stop) else 0) from None
     command = "ninet " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[0].endswith("ninet") else None
     path = table or out / "ablation.md"
     write_bytes(path, markdown_table(rows, plan, command).encode())

@@ -46,4 +46,8 @@ def finetune_command(
         v = r.validation or {}
         table.add_row(r.stage, str(r.result.step), fmt(v.get("d1")), fmt(v.get("epe")), str(r.checkpoint))
     console.print(table)
+    if any(r.result.status == "diverged" for r in results):
+        from ninet_cli.train import DIVERGED_EXIT
+
+        return DIVERGED_EXIT
     return 0 if all(r.result.status == "completed" for r in results) else 1

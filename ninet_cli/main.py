@@ -38,7 +38,11 @@ app.command("pseudo-normals")(pseudo_normals.pseudo_normals_command)
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the CLI on ``argv``; return the exit code. Bad input → one line on stderr, exit 2."""
+    """Run the CLI on ``argv``; return the exit code. Bad input → one line on stderr, exit 2.
+
+    Exit codes: 0 done (or interrupted with a checkpoint), 1 a failed job (a distributed peer lost),
+    2 bad input, 3 training diverged (consecutive non-finite steps; the last good checkpoint is kept).
+    """
     try:
         result = app(args=argv, prog_name="ninet", standalone_mode=False)
         return result if isinstance(result, int) else 0
@@ -46,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
         if os.environ.get("NINET_DEBUG") == "1":
             raise
         err_console.print(f"[bold red]error:[/] {escape(str(exc))}", markup=True, highlight=False)  # a message may hold [brackets]
-        return 2
+        return exc.exit_code
     except typer.Exit as exc:
         return exc.exit_code
     except typer.Abort:

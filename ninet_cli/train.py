@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 from pathlib import Path
 from typing import Annotated, Any, Optional
 
 import typer
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from ninet.checkpoint import read_metadata
@@ -18,6 +21,10 @@ from ninet.train import distributed as dist_utils
 from ninet.train.trainer import Trainer
 from ninet_cli._util import console, err_console
 from ninet_cli._util import parse_size
+
+
+#: exit code of a run stopped by consecutive bad steps (distinct from 1, a crash, and 2, bad input)
+DIVERGED_EXIT = 3
 
 
 class ProgressEvents:
@@ -45,7 +52,7 @@ class ProgressEvents:
         self.progress.console.print(f"step {row['step']}: val EPE {fmt(row['epe'])}  bad-1 {fmt(row['bad1'])} %  bad-3 {fmt(row['bad3'])} %")
 
     def note(self, text: str) -> None:
-        self.progress.console.print(f"[yellow]{text}[/]")
+        self.progress.console.print(f"[yellow]{escape(text)}[/]")  # a note may hold paths with [brackets]
 
 
 def training_progress(label: str = "training") -> Progress:
@@ -57,16 +64,20 @@ def training_progress(label: str = "training") -> Progress:
 
 def run_training(config: TrainConfig, run_path: Path | None = None, resume: bool = False) -> int:
     progress = training_progress()
+    # one bar per job: under torchrun only rank 0 draws (RANK is set before the process group exists)
+    events = ProgressEvents(progress) if int(os.environ.get("RANK", "0")) == 0 else None
     # built before the bar is drawn, so a bad argument is one clean error line
-    trainer = Trainer(config, run_path=run_path, resume=resume, events=ProgressEvents(progress), handle_signals=True)
+    trainer = Trainer(config, run_path=run_path, resume=resume, events=events, handle_signals=True)
     try:
-        with progress:
+        with progress if events is not None else contextlib.nullcontext():
             result = trainer.fit()
     finally:
         dist_utils.shutdown(trainer.dist)
+    if events is None:  # another rank: rank 0 reports
+        return DIVERGED_EXIT if result.status == "diverged" else 0
     if result.status == "diverged":
         err_console.print(f"[bold red]error:[/] {result.message}")
-        return 1
+        return DIVERGED_EXIT
     if result.status == "interrupted":
         console.print(result.message)
         return 0
@@ -99,8 +110,14 @@ def train_command(
     resume: Annotated[Optional[Path], typer.Option(help="Continue this run folder from its last checkpoint.")] = None,
     init: Annotated[Optional[Path], typer.Option(help="Start from these weights (a ninet checkpoint of the same variant).")] = None,
     milestones: Annotated[Optional[str], typer.Option(help="lr milestones as fractions of the run, e.g. 0.5,0.75,0.9.")] = None,
+    max_bad_steps: Annotated[int, typer.Option(help="Stop (exit 3) after this many consecutive non-finite steps.", min=1)] = 10,
 ) -> int:
-    """Train a variant; writes runs/NAME/ (config, metrics.jsonl, checkpoints, curves and prediction PNGs)."""
+    """Train a variant; writes runs/NAME/ (config, metrics.jsonl, checkpoints, curves and prediction PNGs).
+
+    Exit codes: 0 done or interrupted (SIGTERM/SIGINT: a checkpoint at the next step), 1 a lost
+    distributed peer, 2 bad input, 3 diverged. Under torchrun with --name, a restarted job resumes
+    its run from the newest intact checkpoint.
+    """
     if resume is not None:
         config = TrainConfig.load(resume / CONFIG) if (resume / CONFIG).is_file() else None
         if config is None:
@@ -117,6 +134,7 @@ def train_command(
         crop=crop_hw, lr=lr, precision=precision, device=device, workers=workers, seed=seed, freeze_bn=freeze_bn,
         checkpoint_every=checkpoint_every, log_every=log_every, val_every=val_every, out=out, name=name,
         init_checkpoint=str(init) if init is not None else None, milestones=parse_milestones(milestones),
+        max_bad_steps=max_bad_steps,
     )  # fmt: skip
     return run_training(config)
 

@@ -3,6 +3,7 @@ import json
 import pytest
 
 from ninet.ablate import PAPER_TABLE1, AblationPlan, AblationRow, markdown_table, orderings, run_ablation
+from ninet.errors import ConfigError
 from ninet_cli.main import main
 
 
@@ -54,7 +55,26 @@ def test_rerun_resumes_and_a_larger_budget_continues(ablation):
     assert max(steps) == 3
 
 
-@pytest.mark.parametrize("args, message", [(["--variants", "nope"], "nope"), (["--budget", "0"], "--budget")])
+def test_milestones_reach_every_run_and_the_table_and_a_rerun_cannot_change_them(tmp_path):
+    plan = AblationPlan(("baseline",), budget=4, crop=(64, 128), batch_size=1, val_count=1, out=str(tmp_path),
+                        milestones=(0.5, 0.75, 0.9))  # fmt: skip
+    rows = run_ablation(plan)
+    saved = json.loads((tmp_path / "baseline" / "config.json").read_text())["train"]
+    assert saved["milestones"] == [0.5, 0.75, 0.9] and saved["steps"] == 4
+    logged = [json.loads(line) for line in (tmp_path / "baseline" / "metrics.jsonl").read_text().splitlines()]
+    expected = {1: 1e-3, 2: 1e-3, 3: 4e-4, 4: 1e-4}  # milestones at steps ceil(4 × 0.5) = 2 and ceil(4 × 0.75) = 3
+    lrs = {row["step"]: row["lr"] for row in logged if "lr" in row}
+    assert lrs and all(lr == pytest.approx(expected[step]) for step, lr in lrs.items()), lrs
+    assert "×0.4 / ×0.1 / ×0.04 from 50/75/90 % of the steps" in markdown_table(rows, plan)
+    assert "the paper's milestones scaled to the budget: ×0.4 / ×0.1 / ×0.04 from 13/27/67 %" in markdown_table(
+        rows, AblationPlan(("baseline",), budget=4))
+    with pytest.raises(ConfigError, match="an ablation keeps one schedule"):
+        run_ablation(AblationPlan(("baseline",), budget=5, crop=(64, 128), batch_size=1, val_count=1, out=str(tmp_path),
+                                  milestones=(0.6, 0.8, 0.9)))  # fmt: skip
+
+
+@pytest.mark.parametrize("args, message", [(["--variants", "nope"], "nope"), (["--budget", "0"], "--budget"),
+                                           (["--milestones", "0.9,0.5,0.7"], "--milestones")])  # fmt: skip
 def test_bad_arguments_exit_2_with_one_line(args, message, tmp_path, capsys):
     assert main(["ablate", "--out", str(tmp_path / "a"), *args]) == 2
     err = capsys.readouterr().err.strip()

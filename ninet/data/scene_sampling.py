@@ -60,9 +60,10 @@ def sample_planes(
 ) -> list[Plane]:
     """Draw a random scene: a background plane, then objects in front of it.
 
-    Every disparity the planes show in either view lies in [0, max_disp]; objects lie in front
-    of the background; one object in ``foreground_prob`` of the scenes is large and near
-    ``max_disp``. Textures are drawn here (photos with ``photo_fraction`` when given), with a
+    The scene's largest disparity ``s·max_disp`` is drawn first (``s`` log-uniform in
+    ``scene_disp``, at least 16 px); every disparity the planes show in either view lies in [0, s·max_disp];
+    objects lie in front of the background; one object in ``foreground_prob`` of the scenes is
+    large and near ``s·max_disp``. Textures are drawn here (photos with ``photo_fraction`` when given), with a
     Lambertian shading from one random light.
 
     Args:
@@ -73,7 +74,10 @@ def sample_planes(
     Returns:
         The planes, background first.
     """
-    h, w, dmax = config.height, config.width, config.max_disp
+    h, w = config.height, config.width
+    share = _log_uniform(rng, *config.scene_disp) if config.scene_disp[0] < config.scene_disp[1] else config.scene_disp[0]
+    dmax = max(config.max_disp * share, min(config.max_disp, 16.0))  # room for a few depth layers
+    share = dmax / config.max_disp
     light = rng.normal(size=3)
     light[2] = abs(light[2]) + 1.0
     light /= np.linalg.norm(light)
@@ -85,7 +89,7 @@ def sample_planes(
     corners = [(x, y) for x in (0, w - 1) for y in (0, h - 1)]
     a = rng.uniform(-1, 1) * config.background_slope[0]
     b = rng.uniform(-0.3, 1) * config.background_slope[1]
-    lo, hi = config.background_disp
+    lo, hi = (share * v for v in config.background_disp)
     d_min = lo + (hi - lo) * rng.random() ** 2
     while True:  # flatten a background that would reach beyond max_disp / 2 (small max_disp)
         lin = [a * x + b * y for x, y in corners]

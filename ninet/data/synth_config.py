@@ -14,6 +14,9 @@ class SynthConfig:
     Attributes:
         height, width: image size.
         max_disp: every disparity (both views) lies in [0, max_disp].
+        scene_disp: (min, max) share of ``max_disp`` that one scene's largest disparity reaches,
+            log-uniform: real pairs mostly hold small disparities (KITTI's are mostly under 5 % of the
+            width), so most scenes are shallow and some span the whole range.
         objects: (min, max) number of objects, inclusive.
         thin_fraction: share of thin objects (strips and rings ``thin_width`` wide).
         thin_width: (min, max) width of thin objects.
@@ -39,6 +42,7 @@ class SynthConfig:
     height: int = 320
     width: int = 640
     max_disp: float = 192
+    scene_disp: tuple[float, float] = (0.125, 1.0)
     objects: tuple[int, int] = (4, 14)
     thin_fraction: float = 0.2
     thin_width: tuple[float, float] = (1.0, 4.0)
@@ -66,6 +70,8 @@ class SynthConfig:
         if not 0 <= self.max_slope < 0.8:
             raise ConfigError(f"SynthConfig.max_slope must be in [0, 0.8) so that 1 − a > 0.2, got {self.max_slope}")
         ranges = ("objects", "thin_width", "object_size", "background_disp", "photo_zoom", "ambient", "noise_std")
+        if not 0 < self.scene_disp[0] <= self.scene_disp[1] <= 1:
+            raise ConfigError(f"SynthConfig.scene_disp must satisfy 0 < min ≤ max ≤ 1, got {self.scene_disp}")
         for name in (*ranges, "blur_sigma"):
             lo, hi = getattr(self, name)
             if lo > hi or lo < 0:

@@ -182,23 +182,61 @@ def describe_image(image: np.ndarray) -> str:
     return f"{depth} {'single' if channels == 1 else channels}-channel"
 
 
-def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (a temporary file in the same folder, then a rename),
-    creating parent folders: a reader never sees a half-written file, and a failed write leaves the
-    previous file as it was.
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def atomic_write(path: str | os.PathLike, write, suffix: str = ".tmp", sync: bool = True) -> Path:
+    """Create ``path`` atomically: ``write(tmp)`` fills a temporary file beside it (``.NAME.XXXX`` +
+    ``suffix``), which is fsynced and renamed over ``path``. A reader never sees a half-written file,
+    and a failed or killed write leaves the previous file as it was (and at most a temporary file).
+
+    The file gets the mode a plain ``open()`` would give it (or the replaced file's mode).
+
+    Args:
+        path: the file to create or replace (parent folders are created).
+        write: called with the temporary path; raises to abandon the write.
+        suffix: the temporary file's ending (writers that choose the format by extension need the real one).
+        sync: fsync the file and its folder (durability across a power cut, not only a kill).
 
     Raises:
         DataError: the file cannot be written (permissions, not a folder, disk full, …).
     """
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_bytes(data)
+        fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+        os.close(fd)
+    except OSError as error:
+        raise DataError(f"{path}: cannot write: {error.strerror or error}") from error
+    tmp = Path(name)
+    try:
+        write(tmp)
+        os.chmod(tmp, path.stat().st_mode & 0o777 if path.exists() else 0o666 & ~_umask())
+        if sync:
+            with open(tmp, "rb+") as handle:
+                os.fsync(handle.fileno())
         os.replace(tmp, path)
+        if sync:
+            dir_fd = os.open(path.parent, os.O_RDONLY)
+            try:
+                os.fsync(dir_fd)
+            finally:
+                os.close(dir_fd)
     except OSError as error:
         raise DataError(f"{path}: cannot write: {error.strerror or error}") from error
     finally:
-        if tmp.exists():
-            tmp.unlink()
+        tmp.unlink(missing_ok=True)
     return path
+
+
+def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (:func:`atomic_write`), creating parent folders.
+
+    Raises:
+        DataError: the file cannot be written (permissions, not a folder, disk full, …).
+    """
+    return atomic_write(path, lambda tmp: tmp.write_bytes(data))
+

@@ -30,11 +30,24 @@ def pixel_grid(height: int, width: int, like: torch.Tensor) -> tuple[torch.Tenso
     return ys, xs
 
 
+#: normalised coordinates are clamped to ±GRID_LIMIT: at least one pixel beyond the image, where
+#: zero padding samples 0 and border padding the border, exactly as the unclamped position would
+GRID_LIMIT = 3.0
+
+
 def normalise_grid(ys: torch.Tensor, xs: torch.Tensor, height: int, width: int) -> torch.Tensor:
-    """Pixel coordinates → ``grid_sample``'s [−1, 1] (align_corners=True, the one convention used throughout)."""
+    """Pixel coordinates → ``grid_sample``'s [−1, 1] (align_corners=True, the one convention used throughout).
+
+    Every sampler (warping, deformable convolution, propagation) passes through here, so a
+    non-finite or huge position (a diverging offset head, a NaN disparity) cannot reach
+    ``grid_sample``: ±inf and huge values are clamped to :data:`GRID_LIMIT` (still outside the
+    image, same result), NaN becomes a position outside the image (samples 0 with zero padding).
+    The output is finite whenever the sampled maps are.
+    """
     gx = xs * (2.0 / max(width - 1, 1)) - 1.0
     gy = ys * (2.0 / max(height - 1, 1)) - 1.0
-    return torch.stack((gx, gy), dim=-1)
+    grid = torch.stack((gx, gy), dim=-1)
+    return torch.where(torch.isnan(grid), GRID_LIMIT, grid.clamp(-GRID_LIMIT, GRID_LIMIT))
 
 
 def warp_right_to_left(right: torch.Tensor, disparity: torch.Tensor) -> torch.Tensor:

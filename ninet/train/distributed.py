@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from datetime import timedelta
 from typing import Any
 
 import torch
@@ -27,13 +28,46 @@ class Dist:
         return self.world > 1
 
 
+#: seconds a collective may wait for a peer before the job fails (``NINET_DIST_TIMEOUT`` overrides)
+DEFAULT_TIMEOUT_S = 300.0
+
+
+def timeout_seconds() -> float:
+    """The process-group timeout: ``NINET_DIST_TIMEOUT`` seconds, else :data:`DEFAULT_TIMEOUT_S`."""
+    from ninet.errors import ConfigError
+
+    text = os.environ.get("NINET_DIST_TIMEOUT", "")
+    try:
+        value = float(text) if text else DEFAULT_TIMEOUT_S
+    except ValueError:
+        raise ConfigError(f"NINET_DIST_TIMEOUT must be a number of seconds, got '{text}'") from None
+    if not 0 < value < 86400:
+        raise ConfigError(f"NINET_DIST_TIMEOUT must be between 0 and 86400 seconds, got {value}")
+    return value
+
+
+def restart_count() -> int:
+    """How often torchrun has restarted this job's workers (``TORCHELASTIC_RESTART_COUNT``; 0 outside torchrun)."""
+    try:
+        return int(os.environ.get("TORCHELASTIC_RESTART_COUNT", "0"))
+    except ValueError:
+        return 0
+
+
 def init_distributed(device: torch.device) -> Dist:
-    """Join the process group that ``torchrun`` describes in the environment (RANK, WORLD_SIZE, …)."""
+    """Join the process group that ``torchrun`` describes in the environment (RANK, WORLD_SIZE, …),
+    with a finite timeout (:func:`timeout_seconds`): a peer that hangs ends the job instead of stalling it.
+
+    On gloo (CPU) a timed-out collective raises, and the trainer turns it into one error line
+    (:class:`~ninet.errors.DistributedError`, exit 1); on NCCL, PyTorch's watchdog aborts the process
+    after the same timeout with its own message. Either way torchrun sees a failed worker.
+    """
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world <= 1:
         return Dist()
     if not dist.is_initialized():
-        dist.init_process_group(backend="nccl" if device.type == "cuda" else "gloo")
+        backend = "nccl" if device.type == "cuda" else "gloo"
+        dist.init_process_group(backend=backend, timeout=timedelta(seconds=timeout_seconds()))
     return Dist(rank=dist.get_rank(), world=dist.get_world_size(), local_rank=int(os.environ.get("LOCAL_RANK", "0")))
 
 
@@ -71,6 +105,16 @@ def broadcast_object(obj: Any, d: Dist) -> Any:
     box = [obj]
     dist.broadcast_object_list(box, src=0)
     return box[0]
+
+
+def lost_peer(exc: BaseException) -> bool:
+    """Whether ``exc`` is a collective that failed because a peer died, hung past the timeout or closed its socket."""
+    if isinstance(exc, getattr(dist, "DistError", ())):
+        return True
+    text = str(exc).lower()
+    return isinstance(exc, RuntimeError) and any(
+        k in text for k in ("timed out", "connection closed", "connection reset", "broken pipe")
+    )
 
 
 def barrier(d: Dist) -> None:

@@ -14,8 +14,9 @@ from typing import Any
 from ninet.checkpoint import read_metadata
 from ninet.errors import ConfigError
 from ninet.train.config import TrainConfig
+from ninet.train.events import Events
 from ninet.train.run_dir import BEST, LAST
-from ninet.train.trainer import Events, TrainResult, train
+from ninet.train.trainer import TrainResult, train
 
 #: model config fields that are not create_model overrides
 _NOT_OVERRIDES = ("name", "paper_row", "description", "width", "max_disp")

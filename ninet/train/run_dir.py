@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -13,6 +14,7 @@ from ninet.errors import ConfigError
 
 CONFIG = "config.json"
 METRICS = "metrics.jsonl"
+SAMPLES = "samples.jsonl"  # one line per step: the (epoch, index) draws of its batch (this rank's share)
 LAST, BEST, STATE = "last.safetensors", "best.safetensors", "last.train.safetensors"
 
 
@@ -32,13 +34,63 @@ class RunDir:
             except ImportError:
                 self._tensorboard = None
 
+    @staticmethod
+    def resumable(path: Path) -> bool:
+        """Whether ``path`` is a run with config.json and at least one checkpoint (manifest or training state)."""
+        from ninet.train.manifest import MANIFEST
+
+        return (path / CONFIG).is_file() and ((path / MANIFEST).is_file() or (path / STATE).is_file())
+
     @classmethod
     def existing(cls, path: Path, writer: bool = True) -> "RunDir":
-        """An existing run (for --resume): must hold config.json and a training state."""
-        if not (path / CONFIG).is_file() or not (path / STATE).is_file():
-            raise ConfigError(f"{path}: not a ninet run folder (no {CONFIG} and {STATE}; start one with ninet train)")
+        """An existing run (for --resume): must hold config.json and a checkpoint."""
+        if not (path / CONFIG).is_file():
+            raise ConfigError(f"{path}: not a ninet run folder (no {CONFIG}; start one with ninet train)")
+        if not cls.resumable(path):
+            raise ConfigError(f"{path}: nothing to resume: no checkpoint yet (the run stopped before its first);"
+                              " start it again without --resume")  # fmt: skip
+        return cls.existing_or_new(path, writer)
+
+    @classmethod
+    def for_job(cls, config, run_path: Path | None, resume: bool, dist) -> tuple["RunDir", bool]:
+        """The run folder of a training job and whether it resumes.
+
+        ``run_path`` with ``resume``; else a fresh folder chosen by rank 0 (``out/name``, or
+        ``out/name-1`` … when that is taken). Under torchrun with a ``--name``, the folder is exactly
+        ``out/name`` so that a restarted job (``TORCHELASTIC_RESTART_COUNT`` > 0) finds it: the first
+        attempt refuses a folder that already holds files, and a restart continues the run from its
+        newest checkpoint, or starts it over in the same folder if it had none.
+
+        Raises:
+            ConfigError: under torchrun, ``out/name`` already holds another run.
+        """
+        from ninet.train import distributed as dist_utils
+
+        elastic = "TORCHELASTIC_RESTART_COUNT" in os.environ
+        if resume or run_path is not None or not (elastic and config.name):
+            if resume:
+                return cls.existing(run_path, writer=dist.is_main), True
+            path = run_path or cls.fresh_path(config.out, config.name, config.variant)
+            return cls(Path(dist_utils.broadcast_object(str(path), dist)), writer=dist.is_main), False
+        path = Path(config.out) / config.name
+        # rank 0 looks, every rank acts on its answer (nobody has written yet)
+        taken, resumable = dist_utils.broadcast_object((path.is_dir() and any(path.iterdir()), cls.resumable(path)), dist)
+        if dist_utils.restart_count() == 0:
+            if taken:
+                raise ConfigError(f"{path}: already holds a run; under torchrun --name names exactly this folder:"
+                                  f" continue it with --resume {path} or choose another --name")  # fmt: skip
+            return cls(path, writer=dist.is_main), False
+        if resumable:
+            return cls.existing(path, writer=dist.is_main), True
+        run = cls.existing_or_new(path, writer=dist.is_main)
+        run.truncate_after(0)  # killed before its first checkpoint: start over in the same folder
+        return run, False
+
+    @classmethod
+    def existing_or_new(cls, path: Path, writer: bool = True) -> "RunDir":
+        """``path`` as a run folder, with temporary files of a killed write removed."""
         if writer:
-            for stale in path.glob(".*.tmp"):  # left by a process killed while writing a checkpoint
+            for stale in [*path.glob(".*.tmp"), *path.glob("checkpoints/.*.tmp")]:  # a process killed mid-write
                 stale.unlink(missing_ok=True)
         return cls(path, writer)
 
@@ -66,19 +118,32 @@ class RunDir:
                 if isinstance(value, (int, float)) and key != "step":
                     self._tensorboard.add_scalar(f"{prefix}/{key}", value, row["step"])
 
-    def rows(self) -> list[dict[str, Any]]:
-        path = self.path / METRICS
+    def log_samples(self, step: int, items: list) -> None:
+        """Append ``{"step": step, "items": [[epoch, index], …]}`` to samples.jsonl (which draws a step trained on)."""
+        if self.writer:
+            with open(self.path / SAMPLES, "a") as handle:
+                handle.write(json.dumps({"step": step, "items": [list(i) if i is not None else None for i in items]}) + "\n")
+
+    def rows(self, name: str = METRICS) -> list[dict[str, Any]]:
+        path = self.path / name
         if not path.exists():
             return []
-        return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+        rows = []
+        for line in path.read_text().splitlines():
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:  # a line cut short by a kill
+                continue
+        return rows
 
     def truncate_after(self, step: int) -> None:
-        """Drop metric rows logged after ``step`` (a resumed run re-logs them)."""
-        if self.writer and (self.path / METRICS).exists():
-            from ninet.io._files import write_bytes
+        """Drop metric and sample rows logged after ``step`` (a resumed run re-logs them)."""
+        from ninet.io._files import write_bytes
 
-            kept = [r for r in self.rows() if r.get("step", 0) <= step]
-            write_bytes(self.path / METRICS, "".join(json.dumps(r, default=float) + "\n" for r in kept).encode())
+        for name in (METRICS, SAMPLES):
+            if self.writer and (self.path / name).exists():
+                kept = [r for r in self.rows(name) if r.get("step", 0) <= step]
+                write_bytes(self.path / name, "".join(json.dumps(r, default=float) + "\n" for r in kept).encode())
 
     def plot_curves(self) -> Path | None:
         """training_curves.png: train loss and EPE, validation EPE and bad-3, against step."""

@@ -22,7 +22,10 @@ class EpochIndexed(Dataset):
         epoch, index = item
         if hasattr(self.dataset, "set_epoch"):
             self.dataset.set_epoch(epoch)
-        return self.dataset[index]
+        sample = self.dataset[index]
+        if hasattr(sample, "meta"):
+            sample.meta["item"] = (int(epoch), int(index))  # which draw this is: the trainer's samples.jsonl
+        return sample
 
 
 class ResumableSampler(Sampler[tuple[int, int]]):

@@ -1,4 +1,4 @@
-"""The training loop: the paper's losses and schedule, validation, atomic checkpoints, exact resume, NaN guard."""
+"""The training loop: the paper's losses and schedule, validation, verified checkpoints, exact resume, NaN guard."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import torch
 from torch.utils.data import DataLoader, Subset
@@ -16,33 +16,20 @@ from torch.utils.data import DataLoader, Subset
 from ninet.checkpoint import load_weights, save_checkpoint
 from ninet.data.augment import Augment
 from ninet.data.sample import collate
-from ninet.errors import DataError
+from ninet.errors import CheckpointError, DataError, DistributedError
 from ninet.losses import LossWeights, NINetLoss, normal_only_loss
 from ninet.metrics import MetricAccumulator
 from ninet.registry import create_model
 from ninet.train import distributed as dist_utils
 from ninet.train.config import TrainConfig
+from ninet.train.events import Events, _Silent
+from ninet.train.guard import BufferSnapshot, batch_problem, gradients_finite
+from ninet.train.manifest import CheckpointStore
 from ninet.train.precision import autocast, memory_format, resolve_device, resolve_precision
-from ninet.train.run_dir import BEST, CONFIG, LAST, STATE, RunDir
+from ninet.train.run_dir import BEST, CONFIG, RunDir
 from ninet.train.sampler import EpochIndexed, ResumableSampler
 from ninet.train.schedule import Schedule
 from ninet.training_state import load_training_state, save_training_state
-
-
-class Events(Protocol):
-    """What the loop reports (the CLI draws a progress bar from it)."""
-
-    def started(self, info: dict[str, Any]) -> None: ...
-    def stepped(self, row: dict[str, Any]) -> None: ...
-    def validated(self, row: dict[str, Any]) -> None: ...
-    def note(self, text: str) -> None: ...
-
-
-class _Silent:
-    def started(self, info): ...
-    def stepped(self, row): ...
-    def validated(self, row): ...
-    def note(self, text): ...
 
 
 @dataclass
@@ -103,12 +90,13 @@ class Trainer:
             torch.cuda.set_device(self.device)
         self.precision = resolve_precision(config.precision, self.device)
         self.memory_format = memory_format(self.precision, self.device)
-        if resume:
-            self.run = RunDir.existing(run_path, writer=self.dist.is_main)
-        else:
-            path = run_path or RunDir.fresh_path(config.out, config.name, config.variant)
-            self.run = RunDir(Path(dist_utils.broadcast_object(str(path), self.dist)), writer=self.dist.is_main)
-        self._build()
+        try:  # the setup's collectives (run folder broadcast, DDP's parameter broadcast) can lose a peer too
+            self.run, self.resume = RunDir.for_job(config, run_path, resume, self.dist)
+            self.store = CheckpointStore(self.run.path)
+            self._committed: int | None = None  # the newest step this process checkpointed (or resumed from)
+            self._build()
+        except RuntimeError as exc:
+            self._raise_lost_peer(exc, "while starting")
 
     # ----------------------------------------------------------------------------------- setup
     def _build(self) -> None:
@@ -193,7 +181,14 @@ class Trainer:
         }
 
     def _load_state(self) -> None:
-        state = load_training_state(self.run.file(STATE))
+        checkpoint = self.store.newest(note=self.events.note)
+        if checkpoint is None:
+            raise CheckpointError(f"{self.run.path}: no checkpoint to resume from")
+        state = load_training_state(checkpoint.state)
+        missing = [k for k in ("model", "optimizer", "step", "skipped", "bad_in_a_row", "best_epe", "last_val", "torch_rng")
+                   if k not in state]  # fmt: skip
+        if missing:
+            raise CheckpointError(f"{checkpoint.state}: not a training state of this trainer (no {', '.join(missing)})")
         self.model.load_state_dict(state["model"])
         self.optimizer.load_state_dict(state["optimizer"])
         if self.scaler is not None and state.get("scaler"):
@@ -202,13 +197,21 @@ class Trainer:
         self.best_epe, self.last_val = state["best_epe"], state["last_val"]
         torch.set_rng_state(state["torch_rng"])
         self.run.truncate_after(self.step)
+        self._committed = self.step
 
     def _checkpoint(self) -> None:
+        """Rank 0 writes (weights, training state, then the manifest: :class:`CheckpointStore`) between two barriers."""
+        if self._committed == self.step:  # e.g. a stop requested right after a checkpoint step
+            return
+        self._committed = self.step
+        dist_utils.barrier(self.dist)
         if self.dist.is_main:
             info = {"step": self.step, "total_steps": self.schedule.total_steps, "train": self.config.to_dict()}
-            # weights first; the training state, which --resume reads, last: it marks the checkpoint complete
-            save_checkpoint(self.run.file(LAST), self.model, metrics=self.last_val or {}, **info)
-            save_training_state(self.run.file(STATE), self._state())
+            self.store.commit(
+                self.step,
+                lambda path: save_checkpoint(path, self.model, metrics=self.last_val or {}, **info),
+                lambda path: save_training_state(path, self._state()),
+            )
         dist_utils.barrier(self.dist)
 
     # ------------------------------------------------------------------------------ loop
@@ -234,34 +237,11 @@ class Trainer:
                             worker_init_fn=_worker_ignores_stop_signals if c.workers > 0 else None)  # fmt: skip
         status, message = "completed", ""
         try:
-            batches = iter(loader)
-            window_start, window_samples = time.perf_counter(), 0
-            while self.step < s.total_steps:
-                if dist_utils.any_true(self.stop_requested, self.dist, self.device):  # every rank stops at the same step
-                    status = "interrupted"
-                    break
-                row = self._train_step(next(batches))
-                window_samples += c.batch_size * self.dist.world
-                if row is None and self.bad_in_a_row >= c.max_bad_steps:
-                    status = "diverged"
-                    message = (f"stopped: {self.bad_in_a_row} consecutive steps with a NaN/inf loss or gradient at step {self.step}"
-                               f" (none reached the weights; last good checkpoint: {self.run.file(LAST)})")  # fmt: skip
-                    break
-                self.step += 1
-                if row is not None and (self.step % c.log_every == 0 or self.step == s.total_steps):
-                    elapsed = time.perf_counter() - window_start
-                    row["samples_per_s"] = window_samples / max(elapsed, 1e-9)
-                    window_start, window_samples = time.perf_counter(), 0
-                    self.run.log(row)
-                    self.events.stepped(row)
-                last = self.step == s.total_steps
-                if s.is_epoch_end(self.step - 1) or last or (c.val_every and self.step % c.val_every == 0):
-                    self._validate()
-                if self.step % c.checkpoint_every == 0 or last:
-                    self._checkpoint()
-            if status == "interrupted":
-                self._checkpoint()
-                message = f"interrupted at step {self.step}; resume with: ninet train --resume {self.run.path}"
+            try:
+                self._loop(loader)
+            except RuntimeError as exc:
+                self._raise_lost_peer(exc, f"at step {self.step + 1}")
+            status, message = self._ending
         finally:
             del loader
             for sig, handler in previous.items():
@@ -271,8 +251,52 @@ class Trainer:
             self.run.close()
         return TrainResult(self.run.path, status, self.step, s.total_steps, self.skipped, self.best_epe, self.last_val, message, info)
 
+    def _raise_lost_peer(self, exc: RuntimeError, when: str) -> None:
+        """Re-raise ``exc`` as a one-line DistributedError when a collective lost its peer, else unchanged."""
+        if not (self.dist.enabled and dist_utils.lost_peer(exc)):
+            raise exc
+        where = f"; the newest checkpoint is in {self.run.path}" if hasattr(self, "run") else ""
+        raise DistributedError(f"rank {self.dist.rank}: lost a peer {when} ({str(exc).splitlines()[0][:160]}){where}") from None
+
+    def _loop(self, loader) -> None:
+        """Steps until the schedule ends, a stop is requested or the run diverges; sets ``self._ending``."""
+        c, s = self.config, self.schedule
+        status, message = "completed", ""
+        batches = iter(loader)
+        window_start, window_samples = time.perf_counter(), 0
+        while self.step < s.total_steps:
+            if dist_utils.any_true(self.stop_requested, self.dist, self.device):  # every rank stops at the same step
+                status = "interrupted"
+                break
+            batch = next(batches)
+            self.run.log_samples(self.step + 1, [m.get("item") for m in batch.meta])
+            row = self._train_step(batch)
+            window_samples += c.batch_size * self.dist.world
+            if row is None and self.bad_in_a_row >= c.max_bad_steps:
+                status = "diverged"
+                kept = f"step {self._committed} in {self.run.path}" if self._committed is not None else "none written yet"
+                message = (f"stopped: {self.bad_in_a_row} consecutive bad steps (non-finite data, loss or gradient) at step"
+                           f" {self.step + 1}; none reached the weights; last good checkpoint: {kept}")  # fmt: skip
+                break
+            self.step += 1
+            if row is not None and (self.step % c.log_every == 0 or self.step == s.total_steps):
+                elapsed = time.perf_counter() - window_start
+                row["samples_per_s"] = window_samples / max(elapsed, 1e-9)
+                window_start, window_samples = time.perf_counter(), 0
+                self.run.log(row)
+                self.events.stepped(row)
+            last = self.step == s.total_steps
+            if s.is_epoch_end(self.step - 1) or last or (c.val_every and self.step % c.val_every == 0):
+                self._validate()
+            if self.step % c.checkpoint_every == 0 or last:
+                self._checkpoint()
+        if status == "interrupted":
+            self._checkpoint()
+            message = f"interrupted at step {self.step}; resume with: ninet train --resume {self.run.path}"
+        self._ending = (status, message)
+
     def _train_step(self, batch) -> dict[str, Any] | None:
-        """One optimiser step; None when the step was skipped (non-finite loss or gradient)."""
+        """One optimiser step; None when the step was bad and skipped (:mod:`ninet.train.guard`)."""
         c, s = self.config, self.schedule
         batch = batch.to(self.device)
         lr = s.lr(self.step)
@@ -282,32 +306,27 @@ class Trainer:
         self.net.train()
         if c.freeze_bn:
             _frozen_bn(self.net)
-        # BatchNorm statistics move in the forward pass: keep a copy so a bad step leaves no trace
-        buffers = [(b, b.detach().clone()) for b in self.model.buffers()]
+        problem = batch_problem(batch)
+        if not dist_utils.all_true(problem is None, self.dist, self.device):  # every rank skips together
+            return self._skip(problem or "a bad batch on another rank", buffers=None)
+        buffers = BufferSnapshot(self.model)  # BatchNorm statistics move in the forward pass: undo them on a bad step
         left = batch.left.contiguous(memory_format=self.memory_format)
         right = batch.right.contiguous(memory_format=self.memory_format)
         with autocast(self.precision, self.device):
             output = self.net(left, right)
         terms = normal_only_loss(output, batch, self.loss_fn.weights) if phase == "normal" else self.loss_fn(output, batch)
         self.optimizer.zero_grad(set_to_none=True)
-        loss_ok = bool(torch.isfinite(terms.total))
+        # decided together: under DDP, backward() is a collective that every rank must enter or none
+        loss_ok = dist_utils.all_true(bool(torch.isfinite(terms.total)), self.dist, self.device)
         grads_ok = False
         if loss_ok:
             (self.scaler.scale(terms.total) if self.scaler else terms.total).backward()
             if self.scaler is not None:
                 self.scaler.unscale_(self.optimizer)
-            grads_ok = all(bool(torch.isfinite(p.grad).all()) for p in self.model.parameters() if p.grad is not None)
+            grads_ok = gradients_finite(self.model)
         if not dist_utils.all_true(loss_ok and grads_ok, self.dist, self.device):
-            self.optimizer.zero_grad(set_to_none=True)
-            with torch.no_grad():
-                for buffer, saved in buffers:
-                    buffer.copy_(saved)
-            if self.scaler is not None:
-                self.scaler.update()  # lowers the scale after an overflow
-            self.skipped += 1
-            self.bad_in_a_row += 1
-            self.events.note(f"step {self.step + 1}: non-finite {'loss' if not loss_ok else 'gradient'}, skipped")
-            return None
+            reason = "non-finite loss" if not loss_ok else "non-finite gradient"
+            return self._skip(reason, buffers, unscaled=loss_ok)
         if self.scaler is not None:
             self.scaler.step(self.optimizer)
             self.scaler.update()
@@ -319,6 +338,19 @@ class Trainer:
         return {"step": self.step + 1, "epoch": s.epoch(self.step), "phase": phase, "loss": loss,
                 "epe": _batch_epe(output.disparity, batch.disparity, valid), "lr": lr, "skipped": self.skipped,
                 **{k: v for k, v in terms.terms.items() if "/" not in k}}  # fmt: skip
+
+    def _skip(self, reason: str, buffers: BufferSnapshot | None, unscaled: bool = False) -> None:
+        """Leave no trace of a bad step (no optimiser step, buffers restored); count and log it."""
+        self.optimizer.zero_grad(set_to_none=True)
+        if buffers is not None:
+            buffers.restore()
+        if self.scaler is not None and unscaled:
+            self.scaler.update()  # lowers the scale after an overflow
+        self.skipped += 1
+        self.bad_in_a_row += 1
+        self.run.log({"step": self.step + 1, "event": "skipped", "reason": reason, "skipped": self.skipped,
+                      "bad_in_a_row": self.bad_in_a_row})  # fmt: skip
+        self.events.note(f"step {self.step + 1}: {reason}, skipped")
 
     def _validate(self) -> None:
         if self.dist.is_main:

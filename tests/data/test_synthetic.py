@@ -219,6 +219,20 @@ def test_f_disparity_range_over_scenes():
     assert lo <= 2.0 and hi >= 150.0
 
 
+def test_f_scene_depth_range_is_log_uniform():
+    # a scene's largest disparity is capped at s·max_disp, s log-uniform in scene_disp: the median scene is
+    # shallow (the cap's median is max_disp·√(1/8) ≈ 0.35·max_disp), and some scenes still span the range
+    config = dataclasses.replace(CLEAN, scene_disp=(0.125, 1.0))
+    small = SynthConfig.for_size(64, 128, 64, scene_disp=(0.125, 1.0))
+    assert all(render_scene(seed, small)["disparity"].max() <= 64.0 for seed in range(10))
+    fixed = [float(render_scene(seed, dataclasses.replace(config, scene_disp=(1.0, 1.0)))["disparity"].max()) for seed in range(12)]
+    drawn = [float(render_scene(seed, config)["disparity"].max()) for seed in range(12)]
+    assert np.median(drawn) < 0.75 * np.median(fixed)
+    assert max(drawn) > 0.6 * config.max_disp
+    with pytest.raises(ConfigError, match="scene_disp"):
+        SynthConfig(scene_disp=(0.0, 1.0))
+
+
 @pytest.fixture
 def photo_folder(tmp_path):
     rng = np.random.default_rng(0)

@@ -14,7 +14,9 @@ from ninet.errors import NinetError
 from tests.fuzz.harness import OUTCOMES, SECONDS, measure, record
 from tests.fuzz.trees import mutated_tree, read_dataset, trees, write_tree
 
-SETTINGS = settings(max_examples=200, deadline=1000, database=None, suppress_health_check=[HealthCheck.too_slow])
+FAST = settings(max_examples=200, deadline=1000, database=None, suppress_health_check=[HealthCheck.too_slow])
+#: ≥ 200 per folder layout (four layouts) on top of the fast run's 200
+LONG = settings(max_examples=1000, deadline=1000, database=None, suppress_health_check=[HealthCheck.too_slow])
 _names = count()
 
 
@@ -36,9 +38,20 @@ def budget(folder):
     return max(2 * max(peaks), 2**20)
 
 
-@SETTINGS
+@FAST
 @given(case=mutated_tree())
 def test_mutated_dataset_folders_give_a_report_or_one_project_error(case, folder, budget):
+    _exercise(case, folder, budget)
+
+
+@pytest.mark.slow
+@LONG
+@given(case=mutated_tree())
+def test_mutated_dataset_folders_long_run(case, folder, budget):
+    _exercise(case, folder, budget)
+
+
+def _exercise(case, folder, budget):
     name, relative, mutant = case
     kind, files = trees()[name]
     root = folder / f"tree-{next(_names)}"

@@ -6,6 +6,8 @@ Trains ``TrainConfig(**json.loads(CONFIG_JSON))`` with the real :class:`~ninet.t
 (which joins the process group from torchrun's environment), then writes, outside the run folder:
 
 * ``OUT/rank{R}.safetensors``: this rank's final ``model.state_dict()``;
+With ``NINET_TEST_POISON=R:S`` rank R's loss is made infinite at its S-th step (one rank only).
+
 * ``OUT/rank{R}.json``: how the run ended, the run folder this rank used, the
   ``(epoch, index)`` items this rank's data loader fetched, in order, and what the cross-rank
   helpers of :mod:`ninet.train.distributed` answered.
@@ -42,12 +44,25 @@ def main() -> int:
     rank = int(os.environ["RANK"])
     torch.set_num_threads(1)
     trainer_module.EpochIndexed = RecordingEpochIndexed
+    poison = os.environ.get("NINET_TEST_POISON")  # "RANK:STEP": that rank's loss is inf at that step only
+    if poison and int(poison.split(":")[0]) == rank:
+        real, calls, at = trainer_module.NINetLoss.forward, [0], int(poison.split(":")[1])
+
+        def forward(self, output, batch):
+            terms = real(self, output, batch)
+            calls[0] += 1
+            if calls[0] == at:
+                terms.total = terms.total * float("inf")
+            return terms
+
+        trainer_module.NINetLoss.forward = forward
     trainer = trainer_module.Trainer(config)
     try:
         result = trainer.fit()
         state = {k: v.detach().cpu().contiguous() for k, v in trainer.model.state_dict().items()}
         save_file(state, str(out / f"rank{rank}.safetensors"))
         report = {"rank": rank, "world": trainer.dist.world, "status": result.status, "step": result.step,
+                  "skipped": result.skipped_steps,
                   "run_dir": str(trainer.run.path), "writer": trainer.run.writer, "fetched": FETCHED}  # fmt: skip
         # the cross-rank helpers of ninet.train.distributed, with a different answer on each rank
         d, device = trainer.dist, trainer.device

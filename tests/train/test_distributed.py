@@ -56,13 +56,14 @@ class Runs:
     single_fetched: list[tuple[int, int]]
 
 
-def _run_torchrun(out: Path, config: TrainConfig) -> None:
+def _run_torchrun(out: Path, config: TrainConfig, **extra_env: str) -> None:
     env = {
         k: v
         for k, v in os.environ.items()
         if k not in ("WORLD_SIZE", "RANK", "LOCAL_RANK", "MASTER_ADDR", "MASTER_PORT")
     }
     env["OMP_NUM_THREADS"] = "1"
+    env.update(extra_env)
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [env.get("PYTHONPATH")])])
     command = [sys.executable, "-m", "torch.distributed.run", "--nnodes", "1", "--nproc_per_node", str(WORLD),
                "--master_addr", "127.0.0.1", "--master_port", str(_free_port()), str(WORKER), str(out),
@@ -204,3 +205,17 @@ def test_sampler_shards_are_the_single_process_batches(size, world, batch):
             got = [[next(r) for _ in range(batch)] for r in ranks]
             assert sorted(x for g in got for x in g) == sorted(expected)
             assert len({e for e, _ in expected}) == 1  # a batch never straddles epochs
+
+
+def test_a_bad_loss_on_one_rank_is_skipped_by_every_rank(tmp_path):
+    """backward() is a collective under DDP: the ranks decide together to skip, or the job hangs."""
+    out = tmp_path / "ddp"
+    out.mkdir()
+    config = tiny(out, batch_size=1, steps=STEPS, freeze_bn=True, log_every=1, seed=0)
+    _run_torchrun(out, config, NINET_TEST_POISON="1:2")
+    ranks = [json.loads((out / f"rank{r}.json").read_text()) for r in range(WORLD)]
+    assert all(r["status"] == "completed" and r["step"] == STEPS and r["skipped"] == 1 for r in ranks), ranks
+    w0, w1 = (load_file(str(out / f"rank{r}.safetensors")) for r in range(WORLD))
+    assert all(torch.equal(w0[k], w1[k]) for k in w0)
+    skipped = [r for r in _rows(Path(ranks[0]["run_dir"])) if r.get("event") == "skipped"]
+    assert [(r["step"], r["reason"]) for r in skipped] == [(2, "non-finite loss")]

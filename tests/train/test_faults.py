@@ -23,10 +23,9 @@ import pytest
 import torch
 
 from ninet.checkpoint import read_metadata, read_tensors
+from ninet.train.manifest import MANIFEST
 from ninet.train.run_dir import LAST, METRICS, STATE
 from ninet.training_state import load_training_state
-
-pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[2]
 STEPS = 8  # synth:16 at batch 2: one epoch, a checkpoint after every step, validation at the end
@@ -165,8 +164,21 @@ def reference(tmp_path_factory) -> Reference:
 
 
 # ------------------------------------------------------------------------------------- killing
+def _role(name: str) -> str | None:
+    if name.startswith(".step-"):
+        return STATE if ".train.safetensors." in name else LAST
+    if name.startswith(f".{MANIFEST}."):
+        return MANIFEST
+    return None
+
+
 class Watch:
-    """Polls a run folder for the temporary files of atomic_write (``.NAME.XXXX.tmp``), new ones only."""
+    """Polls a run folder and its checkpoints/ for the temporary files of checkpoint writes, new ones only.
+
+    A checkpoint writes ``checkpoints/.step-N.safetensors.*.tmp`` (the weights, role LAST),
+    ``checkpoints/.step-N.train.safetensors.*.tmp`` (the training state, role STATE), then
+    ``.manifest.json.*.tmp`` (role MANIFEST); each is renamed into place when complete.
+    """
 
     def __init__(self, run: Path):
         self.run = run
@@ -174,16 +186,20 @@ class Watch:
         self.seen: set[str] = set(self.initial)
 
     def _tmps(self) -> list[str]:
-        try:
-            return [n for n in os.listdir(self.run) if n.endswith(".tmp") and n.startswith(".")]
-        except FileNotFoundError:
-            return []
+        found = []
+        for folder in (self.run, self.run / "checkpoints"):
+            try:
+                names = os.listdir(folder)
+            except FileNotFoundError:
+                continue
+            found += [str((folder / n).relative_to(self.run)) for n in names if n.endswith(".tmp") and _role(n)]
+        return found
 
-    def new(self, *names: str) -> list[str]:
-        """New temporary files of any of ``names`` (e.g. last.safetensors) since the last call."""
+    def new(self, *roles: str) -> list[str]:
+        """New temporary files (paths relative to the run) of any of ``roles`` since the last call."""
         fresh = [n for n in self._tmps() if n not in self.seen]
         self.seen.update(fresh)
-        return [n for n in fresh if n.startswith(tuple(f".{name}." for name in names))]
+        return [n for n in fresh if _role(Path(n).name) in roles]
 
 
 def _poll(proc: Proc, condition, what: str) -> bool:
@@ -209,8 +225,9 @@ def kill_at(proc: Proc, run: Path, plan: tuple) -> KillReport:
     """SIGKILL ``proc`` at ``plan``:
 
     * ``("delay", s)``: ``s`` seconds after the start (typically before any checkpoint);
-    * ``("writing", file, n)``: as soon as the n-th checkpoint write of ``file`` by this process begins;
-    * ``("after", n, s)``: ``s`` seconds after this process's n-th training-state write completed.
+    * ``("writing", role, n)``: as soon as the n-th write of ``role`` (LAST, STATE, MANIFEST) by this process begins;
+    * ``("after", n, s)``: ``s`` seconds after this process's n-th training-state write completed;
+    * ``("unlisted", n)``: as soon as step n's training state is complete while the manifest does not name it yet.
     """
     watch = Watch(run)
     kind = plan[0]
@@ -228,6 +245,9 @@ def kill_at(proc: Proc, run: Path, plan: tuple) -> KillReport:
         if reached and extra:
             time.sleep(extra)
             reached = proc.running()
+    elif kind == "unlisted":
+        state = run / "checkpoints" / f"step-{plan[1]:08d}.train.safetensors"
+        reached = _poll(proc, lambda: state.exists() and _manifest_step(run) < plan[1], f"step {plan[1]} unlisted")
     else:
         raise ValueError(plan)
     if not reached:
@@ -237,9 +257,10 @@ def kill_at(proc: Proc, run: Path, plan: tuple) -> KillReport:
     if proc.popen.returncode == 0:  # it finished just before the signal
         return KillReport(False)
     assert proc.popen.returncode == -signal.SIGKILL, proc.stderr
-    # atomic_write removes its temporary file on success: one left behind was being written
-    left = [n for n in watch._tmps() if n not in watch.initial and n.startswith((f".{LAST}.", f".{STATE}."))]
-    return KillReport(True, bool(left))
+    # atomic writes rename their temporary file on success: one left behind was being written; files of a
+    # step the manifest does not name were complete but not yet committed
+    left = [n for n in watch._tmps() if n not in watch.initial]
+    return KillReport(True, bool(left) or kind == "unlisted")
 
 
 @dataclass
@@ -248,6 +269,7 @@ class TrialLog:
     during_write: int = 0
     refused: int = 0  # --resume of a run killed before its first checkpoint
     resumed: int = 0  # resumes that continued from a checkpoint (and ran until done or killed)
+    lost: list[int] = field(default_factory=list)  # per kill: steps completed but not in the newest checkpoint
     events: list[str] = field(default_factory=list)
 
 
@@ -260,10 +282,16 @@ def run_with_kills(cwd: Path, plans: list[tuple]) -> tuple[Path, TrialLog]:
     while True:
         proc = Proc(cwd, *(["train", "--resume", str(run)] if resume else fresh_args(out)))
         if plans:
-            report = kill_at(proc, run, plans.pop(0))
+            plan = plans.pop(0)
+            report = kill_at(proc, run, plan)
+            if not report.reached:
+                plans.insert(0, plan)  # the process ended first (e.g. a refused --resume): keep it for the next one
             if report.reached:
                 log.kills += 1
                 log.during_write += report.during_write
+                done = max((r["step"] for r in train_rows(run)), default=0)
+                log.lost.append(done - _manifest_step(run))
+                assert log.lost[-1] <= 1, f"a kill lost {log.lost[-1]} steps; the checkpoint interval is 1"
                 log.events.append(
                     f"{'resume' if resume else 'fresh'} killed{' mid-write' if report.during_write else ''}"
                 )
@@ -274,7 +302,8 @@ def run_with_kills(cwd: Path, plans: list[tuple]) -> tuple[Path, TrialLog]:
         if resume and code == 2:
             # killed before the first checkpoint: not resumable, and it says so in one line
             lines = proc.stderr.strip().splitlines()
-            assert len(lines) == 1 and "not a ninet run" in lines[0] and "Traceback" not in proc.stderr, proc.stderr
+            assert len(lines) == 1 and ("not a ninet run" in lines[0] or "nothing to resume" in lines[0]), proc.stderr
+            assert "Traceback" not in proc.stderr
             log.refused += 1
             log.events.append("resume refused: " + lines[0])
             shutil.rmtree(run, ignore_errors=True)  # (killed before it even made the folder)
@@ -289,11 +318,13 @@ def run_with_kills(cwd: Path, plans: list[tuple]) -> tuple[Path, TrialLog]:
 def _plans(trial: int) -> list[tuple]:
     """The kill points of one trial (seeded: the same points on every run of the suite)."""
     rng = random.Random(20240611 + trial)
-    kind = ("state", "last", "after", "twice", "early", "after")[trial % 6]
-    if kind == "state":  # while writing last.train.safetensors (the 2nd or later: an older one is complete)
+    kind = KINDS[trial % len(KINDS)]
+    if kind == "state":  # while writing a training state (the 2nd or later: an older checkpoint is complete)
         return [("writing", STATE, rng.randint(2, STEPS - 1))]
-    if kind == "last":  # while writing last.safetensors (that step's training state is complete)
+    if kind == "last":  # while writing the weights (the previous checkpoint is complete)
         return [("writing", LAST, rng.randint(1, STEPS - 1))]
+    if kind == "manifest":  # both files of a step complete, its manifest not yet written (hashing, linking)
+        return [("unlisted", rng.randint(2, STEPS - 1))]
     if kind == "after":  # at a random moment after a checkpoint: in a step, the weights write, validation
         return [("after", rng.randint(1, STEPS - 2), rng.uniform(0.0, 0.3))]
     if kind == "twice":  # kill the resumed run too
@@ -302,9 +333,22 @@ def _plans(trial: int) -> list[tuple]:
     return [("delay", rng.uniform(0.1, 0.6)), ("writing", STATE, rng.randint(2, STEPS - 1))]
 
 
-TRIALS = 5
+KINDS = ("state", "last", "manifest", "after", "twice", "early", "after")
+TRIALS = 21  # three of each kind
+FAST_TRIALS = (0, 2, 3)  # one kill during a state write, one during a manifest write, one between checkpoints
 
 
+def test_sigkill_a_handful_of_times_then_resume_matches_an_uninterrupted_run(tmp_path, reference):
+    for trial in FAST_TRIALS:
+        run, log = run_with_kills(tmp_path / f"trial{trial}", _plans(trial))
+        detail = f"trial {trial} {_plans(trial)}: {log.events}"
+        assert log.kills >= 1, detail
+        assert read_metadata(run / LAST)["step"] == STEPS, detail
+        assert_same_weights(read_tensors(run / LAST), reference.weights)
+        assert losses(run) == reference.losses, detail
+
+
+@pytest.mark.slow
 def test_sigkill_at_random_points_then_resume_matches_an_uninterrupted_run(tmp_path, reference):
     logs = []
     for trial in range(TRIALS):
@@ -316,10 +360,10 @@ def test_sigkill_at_random_points_then_resume_matches_an_uninterrupted_run(tmp_p
         assert losses(run) == reference.losses, detail
     summary = "; ".join(f"{i}: {', '.join(log.events)}" for i, log in enumerate(logs))
     assert sum(log.kills for log in logs) >= TRIALS, summary
-    assert sum(log.resumed > 0 for log in logs) >= TRIALS - 1, f"most trials must resume from a checkpoint: {summary}"
+    assert sum(log.resumed > 0 for log in logs) >= TRIALS - 2, f"most trials must resume from a checkpoint: {summary}"
     assert sum(log.refused for log in logs) >= 1, f"no kill landed before the first checkpoint: {summary}"
-    assert sum(log.during_write for log in logs) >= 1, f"no kill landed during a checkpoint write: {summary}"
-    print(summary)
+    assert sum(log.during_write for log in logs) >= 3, f"too few kills landed during a checkpoint write: {summary}"
+    print(f"{sum(log.kills for log in logs)} kills survived ({sum(log.during_write for log in logs)} mid-write): {summary}")
 
 
 def _checkpoint_step(run: Path) -> tuple[int, int]:
@@ -327,42 +371,40 @@ def _checkpoint_step(run: Path) -> tuple[int, int]:
     return load_training_state(run / STATE)["step"], read_metadata(run / LAST)["step"]
 
 
-def _second_write_of_final_checkpoint(run: Path):
-    """A condition: the second of the final checkpoint's two files (weights, training state) is being written."""
-    watch, seen = Watch(run), []
-
-    def reached() -> bool:
-        if not seen and not any(r["step"] == STEPS for r in train_rows(run)):
-            watch.new()  # forget earlier checkpoints' files
-            return False
-        seen.extend(watch.new(LAST, STATE))
-        return len(seen) >= 2
-
-    return reached
+def _manifest_step(run: Path) -> int:
+    """The newest step the manifest names (0 without a manifest)."""
+    try:
+        return json.loads((run / MANIFEST).read_text())["checkpoints"][0]["step"]
+    except (OSError, ValueError, KeyError, IndexError):
+        return 0
 
 
-def test_sigkill_inside_the_final_checkpoint_then_resume(tmp_path, reference):
-    """The one window the random trials rarely hit: between the two files of the last checkpoint."""
+@pytest.mark.slow
+def test_sigkill_between_the_final_files_and_their_manifest_then_resume(tmp_path, reference):
+    """The narrowest window: the final step's weights and state are complete, its manifest is not."""
     for attempt in range(3):
         cwd = tmp_path / f"attempt{attempt}"
         run = cwd / "runs" / "run"
         proc = Proc(cwd, *fresh_args(cwd / "runs"))
-        assert _poll(proc, _second_write_of_final_checkpoint(run), "the final checkpoint"), proc.stderr
+        final = run / "checkpoints" / f"step-{STEPS:08d}.train.safetensors"
+        unlisted = lambda final=final, run=run: final.exists() and _manifest_step(run) < STEPS
+        assert _poll(proc, unlisted, "the final checkpoint's files before its manifest"), proc.stderr
         proc.popen.send_signal(signal.SIGKILL)
         proc.wait()
-        state_step, weights_step = _checkpoint_step(run)
-        if state_step != weights_step:  # the kill landed between the two files
+        if _manifest_step(run) == STEPS - 1:  # the kill landed before the manifest's rename
             break
     else:
-        pytest.skip("could not land a kill between the two files of the final checkpoint")
-    code, _, err = run_ninet(cwd, "train", "--resume", str(run))
+        pytest.skip("could not land a kill inside the final manifest write")
+    assert load_training_state(final)["step"] == STEPS  # the files of step STEPS are complete …
+    code, _, err = run_ninet(cwd, "train", "--resume", str(run))  # … but only the manifest's step counts
     assert code == 0, err
-    assert read_metadata(run / LAST)["step"] == STEPS
+    assert read_metadata(run / LAST)["step"] == STEPS and _manifest_step(run) == STEPS
     assert_same_weights(read_tensors(run / LAST), reference.weights)
     assert losses(run) == reference.losses
 
 
 # --------------------------------------------------------------------------------------- SIGTERM
+@pytest.mark.slow
 def test_sigterm_checkpoints_the_last_completed_step_and_resumes_exactly(tmp_path, reference):
     run = tmp_path / "runs" / "run"
     proc = Proc(tmp_path, *fresh_args(tmp_path / "runs"))
@@ -407,6 +449,7 @@ def _bad(case: str, tmp_path_factory) -> tuple[int, str, str, Path]:
     return _bad_results[case]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", list(BAD))
 def test_bad_arguments_exit_2_with_an_error_line_and_no_traceback(case, tmp_path_factory):
     code, out, err, _ = _bad(case, tmp_path_factory)
@@ -416,6 +459,7 @@ def test_bad_arguments_exit_2_with_an_error_line_and_no_traceback(case, tmp_path
     assert len(lines) == 1 and lines[0].startswith("error:") and BAD[case][1] in lines[0], err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", [
     "resume-not-a-run", "unknown-variant",
     "crop-larger-than-images", "missing-dataset",

@@ -105,7 +105,7 @@ def test_consecutive_bad_steps_stop_the_run(tmp_path, monkeypatch):
     trainer = Trainer(tiny(tmp_path, steps=10, max_bad_steps=3))
     before = {k: v.clone() for k, v in trainer.model.state_dict().items()}
     result = trainer.fit()
-    assert result.status == "diverged" and result.skipped_steps == 3 and "3 consecutive steps" in result.message
+    assert result.status == "diverged" and result.skipped_steps == 3 and "3 consecutive bad steps" in result.message
     assert all(torch.equal(before[k], v) for k, v in trainer.model.state_dict().items())
     assert not (result.run_dir / LAST).exists()  # nothing poisoned was written
 
