@@ -22,7 +22,7 @@ from safetensors.torch import save_file
 
 from ninet.config import NINetConfig
 from ninet.errors import CheckpointError, ConfigError
-from ninet.io._files import atomic_write  # noqa: F401  (the one atomic writer; training_state imports it from here)
+from ninet.io._files import atomic_write
 
 FORMAT_VERSION = 1
 METADATA_KEY = "ninet"

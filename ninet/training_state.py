@@ -13,8 +13,9 @@ from typing import Any
 import torch
 from safetensors.torch import save_file
 
-from ninet.checkpoint import atomic_write, open_safetensors
+from ninet.checkpoint import open_safetensors
 from ninet.errors import CheckpointError
+from ninet.io._files import atomic_write
 
 STATE_KEY = "ninet_training_state"
 

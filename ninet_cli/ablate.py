@@ -14,7 +14,7 @@ from ninet.ablate import AblationPlan, markdown_table, run_ablation
 from ninet.io._files import write_bytes
 from ninet.registry import list_variants
 from ninet_cli._util import console, parse_size
-from ninet_cli.train import ProgressEvents, parse_milestones, training_progress
+from ninet_cli.train import DIVERGED_EXIT, ProgressEvents, parse_milestones, training_progress
 
 
 def ablate_command(
@@ -49,7 +49,7 @@ def ablate_command(
             )  # fmt: skip
     except InterruptedError as stop:  # Ctrl-C / SIGTERM: that variant checkpointed; the same command resumes
         console.print(f"{stop}; rerun the same ninet ablate command to resume")
-        raise typer.Exit(3 if "training diverged" in str(stop) else 0) from None
+        raise typer.Exit(DIVERGED_EXIT if "training diverged" in str(stop) else 0) from None
     command = "ninet " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[0].endswith("ninet") else None
     path = table or out / "ablation.md"
     write_bytes(path, markdown_table(rows, plan, command).encode())
