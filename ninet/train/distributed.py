@@ -66,8 +66,15 @@ def init_distributed(device: torch.device) -> Dist:
     if world <= 1:
         return Dist()
     if not dist.is_initialized():
+        from torch.distributed.rendezvous import rendezvous
+
         backend = "nccl" if device.type == "cuda" else "gloo"
-        dist.init_process_group(backend=backend, timeout=timedelta(seconds=timeout_seconds()))
+        timeout = timedelta(seconds=timeout_seconds())
+        store, rank, world = next(rendezvous("env://", timeout=timeout))
+        # torchrun keeps one store across restarts: without a per-attempt prefix a restarted rank can
+        # read the dead attempt's gloo addresses ("connectFullMesh … Connection refused")
+        store = dist.PrefixStore(f"ninet/attempt-{restart_count()}", store)
+        dist.init_process_group(backend=backend, store=store, rank=rank, world_size=world, timeout=timeout)
     return Dist(rank=dist.get_rank(), world=dist.get_world_size(), local_rank=int(os.environ.get("LOCAL_RANK", "0")))
 
 
