@@ -32,7 +32,7 @@ def fixture_pairs(limit: int = 4) -> list[tuple[str, np.ndarray, np.ndarray]]:
     for left in sorted((root / "flyingthings3d/frames_cleanpass/TEST").rglob("left/*.png"))[:1]:
         pairs.append((left.name, io.read_image(left), io.read_image(str(left).replace("/left/", "/right/"))))
     if not pairs:
-        from ninet.data.synthetic import SynthConfig, render_scene
+        from ninet.data.synth.scene import SynthConfig, render_scene
 
         for seed in range(limit):
             scene = render_scene(seed, SynthConfig.for_size(384, 1248))
@@ -41,13 +41,13 @@ def fixture_pairs(limit: int = 4) -> list[tuple[str, np.ndarray, np.ndarray]]:
 
 
 def agreement(report: dict) -> None:
-    from ninet.inference import Predictor
+    from ninet.predict import open_predictor
 
-    cpu = Predictor(device="cpu", precision="fp32")
+    cpu = open_predictor("network", device="cpu", precision="fp32")
     for name, left, right in fixture_pairs():
         reference = cpu.predict(left, right).disparity
         for precision in ("fp32", "bf16", "fp16"):
-            got = Predictor(device="cuda", precision=precision).predict(left, right).disparity
+            got = open_predictor("network", device="cuda", precision=precision).predict(left, right).disparity
             diff = np.abs(got - reference)
             row = {"pair": name, "precision": precision, "mean_abs_px": float(diff.mean()), "max_abs_px": float(diff.max())}
             report["agreement"].append(row)

@@ -31,7 +31,7 @@ def main() -> None:
     import cv2
     import torch
 
-    from ninet.data.synthetic import SynthConfig, load_photos, render_scene
+    from ninet.data.synth.scene import SynthConfig, load_photos, render_scene
 
     cv2.setNumThreads(args.threads)
     torch.set_num_threads(args.threads)

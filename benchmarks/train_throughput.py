@@ -23,12 +23,10 @@ def measure(variant: str, precision: str, steps: int, height: int, width: int, b
     import torch
 
     from ninet.data.sample import collate
-    from ninet.data.synth_dataset import SyntheticDataset
-    from ninet.losses import NINetLoss
+    from ninet.data.synth.dataset import SyntheticDataset
+    from ninet.train.losses import NINetLoss
     from ninet.registry import create_model
-    from ninet.train.precision import autocast, memory_format
-
-    from ninet.runtime import configure_cpu
+    from ninet.runtime import autocast, configure_cpu, memory_format
 
     configure_cpu()  # every core, tuned malloc: as the trainer runs
     torch.manual_seed(0)

@@ -40,17 +40,55 @@ class AblationPlan:
     milestones: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
-        from ninet.registry import get_config
-
-        if self.budget < 1:
+        if not isinstance(self.budget, int) or self.budget < 1:
             raise ConfigError(f"--budget must be at least 1 step, got {self.budget}")
         if not self.variants:
             raise ConfigError("--variants: name at least one variant")
-        for name in self.variants:
-            get_config(name)  # unknown names → the known ones
+        if not isinstance(self.val_count, int) or self.val_count < 1:
+            raise ConfigError(f"--val-count must be at least 1, got {self.val_count}")
         self.variants, self.crop = tuple(self.variants), tuple(self.crop)
         if self.milestones is not None:
             self.milestones = tuple(self.milestones)
+        for name in self.variants:
+            self.train_config(name)  # unknown names → the known ones; a bad crop, batch or schedule → its option
+
+    def train_config(self, name: str):
+        """The :class:`~ninet.train.config.TrainConfig` of variant ``name``'s run (``out/name``)."""
+        from ninet.registry import get_config
+        from ninet.train.config import TrainConfig
+
+        return TrainConfig(
+            model=get_config(name, width=self.width), data=self.data, steps=self.budget, batch_size=self.batch_size,
+            crop=self.crop, seed=self.seed, precision=self.precision, workers=self.workers,
+            val_every=max(1, self.budget // 4), checkpoint_every=max(1, min(100, self.budget // 4)),
+            out=self.out, name=name, **({"milestones": self.milestones} if self.milestones else {}),
+        )  # fmt: skip
+
+    def check_runs(self) -> None:
+        """Refuse, before anything is trained, an ``out`` that cannot be written, and a variant run folder
+        that this plan cannot continue (another lr schedule, or already past ``budget``)."""
+        from ninet.errors import CheckpointError
+        from ninet.train.config import TrainConfig
+        from ninet.train.manifest import CheckpointStore
+        from ninet.train.run_dir import CONFIG, check_writable
+
+        check_writable(Path(self.out), "--out ")
+        for name in self.variants:
+            folder = Path(self.out) / name
+            if not (folder / CONFIG).is_file():
+                check_writable(folder)
+                continue
+            saved = TrainConfig.load(folder / CONFIG)
+            if self.milestones is not None and tuple(self.milestones) != tuple(saved.milestones):
+                raise ConfigError(f"{folder}: trained with --milestones {','.join(map(str, saved.milestones))}; "
+                                  "an ablation keeps one schedule (use a new --out)")  # fmt: skip
+            try:
+                newest = CheckpointStore(folder).newest()
+            except CheckpointError:  # damaged: the resume itself says so
+                newest = None
+            if newest is not None and newest.step > self.budget:
+                raise ConfigError(f"--budget {self.budget}: {folder} is already at step {newest.step}; the budget is each"
+                                  f" variant's total length (give at least {newest.step}, or a new --out)")  # fmt: skip
 
     def schedule_text(self) -> str:
         """The lr schedule in words, as the table header states it."""
@@ -92,28 +130,13 @@ class AblationRow:
 
 def _train_variant(plan: AblationPlan, name: str, events: Any) -> tuple[Path, int, float]:
     """Train (or resume, or extend) ``name`` to ``plan.budget`` steps; returns (run folder, steps, seconds this call)."""
-    from ninet.train.config import TrainConfig
+    from ninet.train import run
     from ninet.train.run_dir import CONFIG
-    from ninet.train.trainer import Trainer
 
-    run = Path(plan.out) / name
+    folder = Path(plan.out) / name
     start = time.perf_counter()
-    if (run / CONFIG).is_file():
-        config = TrainConfig.load(run / CONFIG)
-        if plan.milestones is not None and tuple(plan.milestones) != tuple(config.milestones):
-            raise ConfigError(f"{run}: trained with --milestones {','.join(map(str, config.milestones))}; "
-                              "an ablation keeps one schedule (use a new --out)")  # fmt: skip
-        config.steps, config.epochs = plan.budget, None
-        trainer = Trainer(config, run_path=run, resume=True, events=events, handle_signals=True)
-    else:
-        config = TrainConfig(
-            variant=name, width=plan.width, data=plan.data, steps=plan.budget, batch_size=plan.batch_size,
-            crop=plan.crop, seed=plan.seed, precision=plan.precision, workers=plan.workers,
-            val_every=max(1, plan.budget // 4), checkpoint_every=max(1, min(100, plan.budget // 4)),
-            out=plan.out, name=name, **({"milestones": plan.milestones} if plan.milestones else {}),
-        )  # fmt: skip
-        trainer = Trainer(config, events=events, handle_signals=True)
-    result = trainer.fit()
+    job = folder if (folder / CONFIG).is_file() else plan.train_config(name)
+    result = run(job, plan.budget, events=events, handle_signals=True)
     if result.status != "completed":
         raise InterruptedError(f"{name}: training {result.status} at step {result.step} ({result.message})")
     return result.run_dir, result.step, time.perf_counter() - start
@@ -122,11 +145,15 @@ def _train_variant(plan: AblationPlan, name: str, events: Any) -> tuple[Path, in
 def run_ablation(plan: AblationPlan, events: Any = None, on_variant: Callable[[str, int, int], None] | None = None) -> list[AblationRow]:
     """Train and evaluate every variant of ``plan``; rows in ``plan.variants`` order, also saved as ``out/ablation.json``.
 
+    Every variant's run folder is checked first (:meth:`AblationPlan.check_runs`): nothing is
+    trained when one of them cannot be continued.
+
     Evaluation uses each run's ``last.safetensors`` (the budget's end: equal steps for all) in fp32.
     """
-    from ninet.evaluate import evaluate
+    from ninet.eval import evaluate
     from ninet.registry import get_config
 
+    plan.check_runs()
     out = Path(plan.out)
     out.mkdir(parents=True, exist_ok=True)
     previous = _load(out / RESULTS)
@@ -155,7 +182,7 @@ def _load(path: Path) -> dict[str, dict[str, Any]]:
 
 
 def _save(path: Path, plan: AblationPlan, rows: list[AblationRow], previous: dict[str, dict[str, Any]]) -> None:
-    from ninet.io._files import write_bytes
+    from ninet.io.files import write_bytes
 
     merged = {**previous, **{row.variant: asdict(row) for row in rows}}
     body = {"plan": asdict(plan), "eval_spec": plan.eval_spec(), "rows": list(merged.values())}

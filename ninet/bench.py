@@ -79,7 +79,7 @@ def _sync(device: torch.device) -> None:
 
 def measure_peak_gflops(precision: str, device: torch.device, repeats: int = 5) -> float:
     """GFLOP/s of a large 3×3 convolution in ``precision`` (channels_last where the fast path uses it)."""
-    from ninet.train.precision import autocast, memory_format
+    from ninet.runtime import autocast, memory_format
 
     fmt = memory_format(precision, device)
     x = torch.randn(*PEAK_SHAPE, device=device).contiguous(memory_format=fmt)
@@ -103,7 +103,7 @@ def _rss_mb() -> float:
 
 def _bench_pair(height: int, width: int, seed: int = 0):
     """A rendered synthetic pair (realistic structure for the sampling stages), uint8 (H, W, 3) each."""
-    from ninet.data.synthetic import SynthConfig, render_scene
+    from ninet.data.synth.scene import SynthConfig, render_scene
 
     scene = render_scene(seed, SynthConfig.for_size(height, width))
     return scene["left"], scene["right"]
@@ -131,7 +131,7 @@ def run_bench(
     profile: bool = False,
     progress=None,
 ) -> tuple[BenchResult, list[dict[str, Any]] | None]:
-    """Time ``Predictor.predict`` (uint8 arrays in, NumPy disparity/normals/confidence out) ``repeats`` times.
+    """Time ``NetworkPredictor.predict`` (uint8 arrays in, NumPy disparity/normals/confidence out) ``repeats`` times.
 
     Args:
         variant, width: the model; the bundled weights are used when they match, else an untrained model
@@ -141,11 +141,15 @@ def run_bench(
         profile: also return the top operators of one extra profiled call.
         progress: optional callable(done, total) for a progress bar.
 
+    Raises:
+        ConfigError: bad repeats/warmup/size, an unknown device or precision, ``threads`` < 1, no CUDA.
+        DataError: the pair would not fit the available memory (bench never tiles).
+
     Returns:
         (:class:`BenchResult`, profile rows or None).
     """
-    from ninet.complexity import forward_gflops
-    from ninet.inference import Predictor, bundled_variant
+    from ninet.models.complexity import forward_gflops
+    from ninet.predict import NetworkPredictor, bundled_variant
     from ninet.registry import get_config
 
     if repeats < 1 or warmup < 0:
@@ -154,15 +158,16 @@ def run_bench(
     if height < 32 or width_px < 32:
         raise ConfigError(f"--size {height}x{width_px}: both sides must be at least 32 pixels")
     config = get_config(variant, width=width)
+    # never tiled: a pair that does not fit is refused (DataError) rather than timed as something else
+    options = {"device": device, "precision": precision, "threads": threads, "compile_mode": compile_mode, "tile": "off"}
     if checkpoint is not None:
-        weights, untrained = str(checkpoint), None
+        weights, predictor = str(checkpoint), NetworkPredictor.from_checkpoint(checkpoint, **options)
     elif bundled_variant() == (config.name, config.width):
-        weights, untrained = "bundled default", None
+        weights, predictor = "bundled default", NetworkPredictor.from_checkpoint(None, **options)
     else:
-        weights, untrained = "untrained", variant
-    predictor = Predictor(checkpoint, variant=untrained, width=width, device=device, precision=precision,
-                          threads=threads, compile_mode=compile_mode)  # fmt: skip
+        weights, predictor = "untrained", NetworkPredictor.untrained(variant, width=width, **options)
     config = predictor.model.config
+    predictor.plan(height, width_px)  # the size guard, before the pair is even rendered
     left, right = _bench_pair(height, width_px)
     dev = predictor.device
     if dev.type == "cuda":

@@ -1,8 +1,14 @@
 """The resolved configuration of one NINet variant: module flags, width and the spec's options.
 
 A variant file (``variants/NAME.toml``) sets the flags of one row of the paper's Table 1;
-everything else keeps the defaults below, which follow the paper. Every option the spec
-lists as "paper vs authors' code" is a field here, so a variant is an override, never a fork.
+everything else keeps the defaults below, which follow the paper except where the spec says the
+literal paper is a trap (Eq. 5's normalisation, the normal ground truth's kernel: §5, §7). Every
+option the spec lists as "paper vs authors' code" is a field here, so a variant is an override,
+never a fork.
+
+A stored config (a checkpoint's header, a run folder) written before a field existed was trained
+with that field's old behaviour: :meth:`NINetConfig.from_stored` fills absent fields from
+:data:`LEGACY_DEFAULTS`, never from today's defaults.
 """
 
 from __future__ import annotations
@@ -16,9 +22,9 @@ from ninet.errors import ConfigError
 
 #: Named widths: channel multipliers applied to every channel count of the spec.
 #: ``full`` is the paper's network (≈146 M parameters for arl-ndp). ``lite`` (¼ width,
-#: ≈1/16 of the parameters and FLOPs) is what a 2-core CPU trains in about an hour: a
-#: quarter-width DispNetC-style network takes ≈0.25 s per batch-4 step at 192×448 in bf16 here,
-#: so an hour is ≈14 k steps, past the ≈4 k-step plateau seen on synthetic data.
+#: ≈1/16 of the parameters and FLOPs) is the width a CPU can train: on a 2-core CPU a batch-4
+#: step at 256×512 takes ≈ 22 s (measured, approximately:
+#: :data:`ninet.train.config.DEFAULT_STEPS`), so an hour is ≈ 150 steps.
 WIDTHS: dict[str, float] = {"full": 1.0, "lite": 0.25}
 DEFAULT_WIDTH = "lite"
 PROPAGATIONS = ("none", "local", "nonlocal")
@@ -28,6 +34,10 @@ MAX_DISP_LIMIT = 2048
 MAX_PROPAGATION_ITERATIONS = 64
 MAX_DYNAMIC_KERNEL = 31
 AFFINITY_NORMALISATIONS = ("paper", "nlspn")
+ATTENTION_MAPS = ("spatial", "channel")
+#: the gain of the authors' unnormalised Scharr kernel over a true derivative (Σ|w|/2 of
+#: [[-3,0,3],[-10,0,10],[-3,0,3]]; ``ninet.data.normals.gradient_kernels``)
+AUTHORS_KERNEL_GAIN = 32.0
 
 
 @dataclass(frozen=True)
@@ -43,25 +53,38 @@ class NINetConfig:
     normal_branch: bool = True
     #: error attention in the residual stage, Eq. 7 (§9a)
     attention: bool = True
+    #: Eq. 7's map: "spatial" = one map broadcast over X's channels (the paper's and the authors'
+    #: SA module [P, C]); "channel" = one map per channel of X
+    attention_map: str = "spatial"
     #: k×k dynamic local-affinity filtering, Eq. 8 (§9b)
     dynamic_filtering: bool = True
     #: "none", "local" (LDP, Eq. 2–3) or "nonlocal" (NDP, Eq. 4–6)
     propagation: str = "nonlocal"
+    #: DCNv2 layers in the residual hourglass (§9c, part of ARL) [P, C]; false: plain 3×3 convs,
+    #: the authors' ``res_submodule`` (the rows of Table 1 without ARL)
+    deformable_hourglass: bool = True
     # --- sizes ----------------------------------------------------------------------------
     #: maximum disparity in full-resolution pixels; the 1/8 correlation has max_disp/8 levels
     max_disp: int = 192
     #: "lite", "full", or a positive float channel multiplier
     width: str | float = DEFAULT_WIDTH
     # --- options (paper default, authors' code alternative) --------------------------------
-    #: Eq. 5 denominator: "paper" = max(eps, Σ|a c|) [P]; "nlspn" = max(1, Σ|a c|) [N]
-    affinity_normalisation: str = "paper"
+    #: Eq. 5 denominator: "nlspn" = max(1, Σ|a c|), the authors' and NLSPN's floor [C, N, revised
+    #: default]; "paper" = max(eps, Σ|a c|), literal Eq. 5: Σ|ã| = 1 whenever any a ≠ 0, so the
+    #: confidence cannot gate, and its step-0 gradient is ≈ 1/eps (§7)
+    affinity_normalisation: str = "nlspn"
     affinity_eps: float = 1e-6
     #: initial γ of a = tanh(â)/γ [N]
     affinity_gamma: float = 0.5
+    #: a = tanh(â)/(γ·K), K = 8 neighbours, as NLSPN's and the authors' code [N, C]; false: tanh(â)/γ.
+    #: Only the nlspn floor sees the difference (the paper's quotient is scale-free)
+    affinity_per_neighbour: bool = True
     #: propagation iterations per scale (1 in the authors' code [C])
     propagation_iterations: int = 1
     #: weight of the propagated disparity: d ← (1−w)·d + w·d̃; 1.0 paper, 0.3 authors' code [C]
     propagation_fusion: float = 1.0
+    #: clamp the propagated disparity at 0 (a negative ã can push d̃ below 0) [R]
+    propagation_clamp: bool = True
     #: normal sub-net on its own feature encoder and correlation, as the authors' code does [C]
     separate_normal_encoder: bool = False
     #: freeze the normal sub-net's weights (the authors' code trains it separately) [C]
@@ -70,13 +93,17 @@ class NINetConfig:
     squeezed_volume: bool = False
     #: k of the k×k dynamic filter (Eq. 8)
     dynamic_kernel: int = 3
-    #: divide the Sobel kernel to a true derivative for normal ground truth [R];
-    #: False keeps the authors' unnormalised Scharr kernel [C]
-    normal_gt_normalised_kernel: bool = True
+    #: the kernel of the normal ground truth the network learns (§5): False = the authors'
+    #: unnormalised Scharr (≈ 32·∂d/∂x, what λ_n = 50 was set for) [C, revised default]; True =
+    #: Scharr ÷ 32, a true derivative [R]. Every conversion of the network's normals divides by
+    #: :attr:`normal_gain`
+    normal_gt_normalised_kernel: bool = False
 
     def __post_init__(self) -> None:
         if self.propagation not in PROPAGATIONS:
             raise ConfigError(f"propagation must be one of {', '.join(PROPAGATIONS)}, got '{self.propagation}'")
+        if self.attention_map not in ATTENTION_MAPS:
+            raise ConfigError(f"attention_map must be one of {', '.join(ATTENTION_MAPS)}, got '{self.attention_map}'")
         if self.affinity_normalisation not in AFFINITY_NORMALISATIONS:
             raise ConfigError(
                 f"affinity_normalisation must be one of {', '.join(AFFINITY_NORMALISATIONS)},"
@@ -106,6 +133,15 @@ class NINetConfig:
         return width_multiplier(self.width)
 
     @property
+    def normal_gain(self) -> float:
+        """The gain of the kernel the network's normals follow over a true derivative: 1 or 32 (§5).
+
+        The network's normal is ∝ (−g·∂d/∂x, −g·∂d/∂y, 1) with g this gain
+        (:func:`ninet.geometry.rescale_normals` converts between gains).
+        """
+        return 1.0 if self.normal_gt_normalised_kernel else AUTHORS_KERNEL_GAIN
+
+    @property
     def has_confidence(self) -> bool:
         """Confidence head and loss exist only where propagation is on (§12)."""
         return self.propagation != "none"
@@ -126,6 +162,25 @@ class NINetConfig:
         for key, value in values.items():
             _check_type(key, value, known[key].type)
         return cls(**values)
+
+    @classmethod
+    def from_stored(cls, values: dict[str, Any]) -> "NINetConfig":
+        """A config read back from a checkpoint or a run folder: :meth:`from_dict`, with every field
+        the stored dict lacks taken from :data:`LEGACY_DEFAULTS` (the behaviour it was trained with)."""
+        return cls.from_dict({**LEGACY_DEFAULTS, **values})
+
+
+#: the behaviour of a stored config that predates a field, for every field whose default changed or
+#: that was added since the first checkpoints (before these fields every config stored
+#: affinity_normalisation and normal_gt_normalised_kernel, but that was their old default)
+LEGACY_DEFAULTS: dict[str, Any] = {
+    "affinity_normalisation": "paper",
+    "affinity_per_neighbour": False,
+    "attention_map": "channel",
+    "deformable_hourglass": True,
+    "propagation_clamp": False,
+    "normal_gt_normalised_kernel": True,
+}
 
 
 def width_multiplier(width: str | float) -> float:

@@ -20,35 +20,46 @@ DEMO_FOCAL, DEMO_BASELINE = 512.0, 0.2
 
 def run_demo(out: str | Path = "demo", checkpoint: str | Path | None = None, device: str = "auto",
              precision: str = "auto") -> dict[str, Any]:  # fmt: skip
-    """Render the demo pair, infer, build and render the point cloud; returns paths, metrics and timings."""
+    """Render the demo pair, infer, build and render the point cloud; returns paths, metrics and timings.
+
+    Raises:
+        ConfigError, CheckpointError, DataError: bad options, checkpoint or output folder, before
+            anything is written.
+    """
     from ninet import io, viz
-    from ninet.data.synthetic import SynthConfig, render_scene
+    from ninet.data.synth.scene import SynthConfig, render_scene
     from ninet.geometry import Intrinsics
-    from ninet.inference import Predictor, write_prediction
-    from ninet.metrics import summarize
+    from ninet.eval import summarize
+    from ninet.io.prediction import write_prediction
+    from ninet.predict import open_predictor
     from ninet.pointcloud import build_point_cloud, summary, write_point_cloud
-    from ninet.render import render_point_cloud
+    from ninet.viz.render import render_point_cloud
+
+    from ninet.predict.batch import check_output_folder
 
     out = Path(out)
     timings: dict[str, float] = {}
+    check_output_folder(out)  # the options and the folder first: nothing is written before they pass
+    start = time.perf_counter()
+    predictor = open_predictor("network", checkpoint, device=device, precision=precision)
+    timings["load_model_s"] = time.perf_counter() - start
+
     start = time.perf_counter()
     scene = render_scene(DEMO_SEED, SynthConfig.for_size(*DEMO_SIZE))
     paths = {"left.png": io.write_image(out / "left.png", scene["left"]), "right.png": io.write_image(out / "right.png", scene["right"])}
     timings["render_pair_s"] = time.perf_counter() - start
-
-    start = time.perf_counter()
-    predictor = Predictor(checkpoint, device=device, precision=precision)
-    timings["load_model_s"] = time.perf_counter() - start
     prediction = predictor.predict(scene["left"], scene["right"])
     timings["network_s"] = prediction.seconds
-    paths.update(write_prediction(out, prediction, scene["left"]))
+    paths.update(write_prediction(out, prediction, pictures=viz.prediction_pictures(prediction)))
 
     import torch
 
     metrics = summarize(torch.from_numpy(prediction.disparity)[None, None], torch.from_numpy(scene["disparity"])[None, None],
                         torch.ones(1, 1, *DEMO_SIZE, dtype=torch.bool))  # fmt: skip
     error = np.abs(prediction.disparity - scene["disparity"])
-    panel = viz.prediction_panel(scene["left"], prediction.disparity, normals=prediction.normals, error=error, max_disp=192)
+    # prediction and ground truth on the ground truth's range (viz.disparity_range), each with its colour bar
+    panel = viz.prediction_panel(scene["left"], prediction.disparity, normals=prediction.normals, error=error,
+                                 ground_truth=scene["disparity"])  # fmt: skip
     paths["panel.png"] = viz.save_png(out / "panel.png", panel)
 
     start = time.perf_counter()

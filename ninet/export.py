@@ -5,28 +5,32 @@ The exported graph is the network on images **already padded** to :attr:`NINet.m
 - inputs ``left``, ``right``: (B, 3, H, W) float32 RGB in [0, 1], H and W multiples of 64
   (pad the bottom and right edges by replication, as :class:`ninet.models.padding.InputPadder` does);
 - outputs ``disparity`` (B, 1, H, W) full-resolution pixels, then ``normals`` (B, 3, H, W) unit
-  disparity-space normals and ``confidence`` (B, 1, H, W) in (0, 1) when the variant has them.
+  true-derivative disparity-space normals (converted from the network's kernel gain) and
+  ``confidence`` (B, 1, H, W) in (0, 1) when the variant has them.
 
 The ImageNet normalisation is inside the graph; padding and cropping are not (they are shape
-arithmetic, done in numpy by :class:`ninet.onnx_runtime.OnnxPredictor`), so the graph holds no
+arithmetic, done in numpy by :class:`ninet.predict.onnx.OnnxPredictor`), so the graph holds no
 shape-dependent Python and one file serves every size. The model's self-description (format,
 variant, width, source checkpoint, ninet version, input multiple, outputs, config) is stored in
 the ONNX ``metadata_props`` under ``ninet.*`` keys.
 
 Exporter: the TorchScript-based ``torch.onnx.export(..., dynamo=False, dynamic_axes=...)``, ≈10 s for
 the lite model. (``dynamo=True`` took ≈70 s, needs onnxscript, and still baked the traced width into
-the correlation.) Three parts of the network are rewritten for the export only (``ninet/models`` is
-untouched; the rewrites are undone when the export returns):
+the correlation.) The exported copy is switched to its ONNX-traceable paths by
+:meth:`ninet.models.ninet.NINet.for_export`; each module chooses its path in its own forward:
 
-- the correlation (and the optional squeezed volume) use ``Tensor.unfold`` with the feature width
-  as window size, which the TorchScript exporter cannot express for a dynamic width ("Unfold, input
-  size not accessible") and the dynamo exporter bakes in as the traced width: both become D
-  shifted slices of the zero-padded right features (the same values, summed in another order);
+- the correlation (Eq. 1) and the optional squeezed volume read the shifted right features through
+  ``Tensor.unfold`` with the feature width as window size, which the TorchScript exporter cannot
+  express for a dynamic width ("Unfold, input size not accessible") and the dynamo exporter bakes in
+  as the traced width: their export path takes D shifted slices of the zero-padded right features
+  (the same values, summed in another order);
 - the dynamic filter (Eq. 8) accumulates in place into sub-rectangles, which exports as ScatterND
-  chains (≈60 % of onnxruntime's time at 384×1280): it becomes the same sum over a zero-padded copy;
-- ``torch.sigmoid`` is exported as 1 / (1 + exp(−x)): onnxruntime's CPU Sigmoid is an approximation
-  that is 0 below x ≈ −18 and 2× off at −17, and the confidences it produces there feed the
-  propagation's normalisation max(ε, Σ|a c|) (Eq. 5), which turned that into 0.4–0.8 px of disparity.
+  chains (≈60 % of onnxruntime's time at 384×1280): its export path is the same sum over a zero-padded copy.
+
+One rewrite is the exporter's, for the export only: ``torch.sigmoid`` is exported as
+1 / (1 + exp(−x)): onnxruntime's CPU Sigmoid is an approximation that is 0 below x ≈ −18 and 2× off
+at −17, and the confidences it produces there feed the propagation's normalisation max(ε, Σ|a c|)
+(Eq. 5), which turned that into 0.4–0.8 px of disparity.
 """
 
 from __future__ import annotations
@@ -45,13 +49,11 @@ import torch
 from torch import nn
 
 from ninet.errors import OnnxError
+from ninet.geometry import rescale_normals
+from ninet.onnx_format import DEFAULT_OPSET, FORMAT, INPUT_NAMES, MAX_OPSET, META_PREFIX, MIN_OPSET
 
-#: ``ninet.format`` value of the files this module writes (bump on incompatible graph changes)
-FORMAT = "ninet-onnx/1"
-META_PREFIX = "ninet."
-#: GridSample (warps, deformable convolution, propagation) needs opset 16; 20 is the TorchScript exporter's last
-MIN_OPSET, MAX_OPSET, DEFAULT_OPSET = 16, 20, 17
-INPUT_NAMES = ("left", "right")
+__all__ = ["DEFAULT_OPSET", "FORMAT", "INPUT_NAMES", "MAX_OPSET", "META_PREFIX", "MIN_OPSET", "PaddedNINet",
+           "export_model", "export_onnx", "export_ready"]  # fmt: skip
 #: the traced sample size: multiples of 64 whose 1/8 sizes differ from each other and from max_disp/8
 TRACE_SIZE = (128, 320)
 
@@ -60,7 +62,7 @@ class PaddedNINet(nn.Module):
     """The graph that is exported: NINet on padded [0, 1] images, full-resolution outputs only.
 
     Args:
-        model: a :class:`ninet.models.ninet.NINet` (its ``mean``/``std`` buffers and ``forward_padded``).
+        model: a :class:`ninet.models.ninet.NINet` (its ``normalise`` and ``forward_padded``).
     """
 
     def __init__(self, model: nn.Module):
@@ -75,78 +77,18 @@ class PaddedNINet(nn.Module):
     def forward(self, left: torch.Tensor, right: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """``left``, ``right`` (B, 3, H, W) in [0, 1], H and W multiples of 64 → the outputs of :meth:`output_names`."""
         m = self.model
-        disparities, normals, confidences = m.forward_padded((left - m.mean) / m.std, (right - m.mean) / m.std)
+        disparities, normals, confidences = m.forward_padded(m.normalise(left), m.normalise(right))
         outputs = [disparities[0]]
-        if normals is not None:
-            outputs.append(normals[0])
+        if normals is not None:  # true-derivative normals, whatever kernel the network learnt (§5)
+            outputs.append(rescale_normals(normals[0], m.config.normal_gain, 1.0, axis=1))
         if confidences is not None:
             outputs.append(confidences[0])
         return tuple(outputs)
 
 
-def _shifted(padded: torch.Tensor, levels: int, d: int) -> torch.Tensor:
-    """``padded`` = right features with ``levels − 1`` zero columns on the left → f_r(x − d), (B, C, H, W).
-
-    Both slice ends are constants relative to the tensor's ends, so the slice follows any width.
-    """
-    return padded[..., levels - 1 - d : (-d if d else None)]
-
-
-def _sliced_correlation(left: torch.Tensor, right: torch.Tensor, levels: int) -> torch.Tensor:
-    """:func:`ninet.models.correlation.correlation_1d` without ``unfold``: Corr(d) = mean_c f_l · f_r(x − d), d < D.
-
-    ``left``, ``right`` (B, C, H, W) → (B, D, H, W).
-    """
-    padded = nn.functional.pad(right, (levels - 1, 0))
-    costs = [(left * _shifted(padded, levels, d)).sum(1) for d in range(levels)]
-    return torch.stack(costs, 1) / left.shape[1]
-
-
-def _padded_dynamic_filter(x: torch.Tensor, affinity: torch.Tensor, kernel: int) -> torch.Tensor:
-    """:func:`ninet.models.dynamic_filter.dynamic_filter` (Eq. 8) on a zero-padded copy, out of place.
-
-    The same products added in the same order (centre tap, then row-major); the in-place updates of
-    sub-rectangles that the original uses become ScatterND chains in ONNX, 5× slower on onnxruntime.
-    ``x`` (B, C, H, W), ``affinity`` (B, k², H, W) → (B, C, H, W).
-    """
-    r = kernel // 2
-    padded = nn.functional.pad(x, (r, r, r, r))
-    affinity = affinity.to(x.dtype)
-    centre = r * kernel + r
-    out = x * affinity[:, centre : centre + 1]
-    for index in range(kernel * kernel):
-        a, b = divmod(index, kernel)
-        if index != centre:  # slice ends relative to the padded size: valid for any H, W
-            window = padded[:, :, a : (a - 2 * r) or None, b : (b - 2 * r) or None]
-            out = out + window * affinity[:, index : index + 1]
-    return out
-
-
-class _SliceSqueezedVolume(nn.Module):
-    """:class:`ninet.models.squeezed_volume.SqueezedVolume` without ``unfold``, sharing the original's layers."""
-
-    def __init__(self, original: nn.Module):
-        super().__init__()
-        self.levels, self.squeeze, self.aggregate = original.levels, original.squeeze, original.aggregate
-
-    def forward(self, left: torch.Tensor, right: torch.Tensor) -> torch.Tensor:
-        """``left``, ``right`` (B, C, H, W) → (B, D, H, W)."""
-        fl, fr = self.squeeze(left), self.squeeze(right)
-        padded = nn.functional.pad(fr, (self.levels - 1, 0))
-        shifted = torch.stack([_shifted(padded, self.levels, d) for d in range(self.levels)], 2)  # (B, c, D, H, W)
-        volume = torch.cat([fl.unsqueeze(2).expand(-1, -1, self.levels, -1, -1), shifted], 1)
-        return self.aggregate(volume)[:, 0]
-
-
 def export_ready(model: nn.Module) -> PaddedNINet:
-    """A float32 CPU eval-mode copy of ``model`` with the export rewrites applied, wrapped in :class:`PaddedNINet`."""
-    from ninet.models.squeezed_volume import SqueezedVolume
-
-    model = copy.deepcopy(model).to("cpu").float().eval()
-    for name, module in list(model.named_modules()):
-        if isinstance(module, SqueezedVolume):
-            parent_name, _, attr = name.rpartition(".")
-            setattr(model.get_submodule(parent_name) if parent_name else model, attr, _SliceSqueezedVolume(module))
+    """A float32 CPU eval-mode copy of ``model`` on its ONNX-traceable paths, wrapped in :class:`PaddedNINet`."""
+    model = copy.deepcopy(model).to("cpu").float().eval().for_export()
     return PaddedNINet(model).eval()
 
 
@@ -156,35 +98,17 @@ def _symbolic_sigmoid(g, x):
 
 
 @contextmanager
-def _export_patches(opset: int) -> Iterator[None]:
-    """During the export only: this module's Sigmoid symbolic for ``opset`` and its two function rewrites.
-
-    Both are process-global (the exporter's registry, two module attributes) and are undone on exit.
-    """
-    from ninet.models import correlation, dynamic_filter
-
-    symbolics = {"aten::sigmoid": _symbolic_sigmoid}
-    functions = [
-        (correlation, "correlation_1d", _sliced_correlation),
-        (dynamic_filter, "dynamic_filter", _padded_dynamic_filter),
-    ]
-    saved = [(module, name, getattr(module, name)) for module, name, _ in functions if hasattr(module, name)]
-    for name, function in symbolics.items():
-        torch.onnx.register_custom_op_symbolic(name, function, opset)
-    for module, name, replacement in functions:
-        if hasattr(module, name):  # looked up at call time by Correlation / DynamicLocalFilter.forward
-            setattr(module, name, replacement)
+def _sigmoid_symbolic(opset: int) -> Iterator[None]:
+    """During the export only: this module's Sigmoid symbolic for ``opset`` (the exporter's registry is global)."""
+    torch.onnx.register_custom_op_symbolic("aten::sigmoid", _symbolic_sigmoid, opset)
     try:
         yield
     finally:
-        for module, name, original in saved:
-            setattr(module, name, original)
-        for name in symbolics:
-            torch.onnx.unregister_custom_op_symbolic(name, opset)
+        torch.onnx.unregister_custom_op_symbolic("aten::sigmoid", opset)
 
 
 def _metadata(model: nn.Module, source: str, opset: int, outputs: list[str]) -> dict[str, str]:
-    from ninet import __version__
+    from ninet._version import __version__
 
     config = model.config
     return {
@@ -236,7 +160,7 @@ def export_model(model: nn.Module, output: str | Path, opset: int = DEFAULT_OPSE
         OnnxError: a bad opset, a missing ``onnx`` package, or an operator that does not export (named).
         DataError: ``output`` cannot be written.
     """
-    from ninet.io._files import write_bytes
+    from ninet.io.files import write_bytes
 
     onnx = _require_onnx()
     _check_opset(opset)
@@ -248,7 +172,7 @@ def export_model(model: nn.Module, output: str | Path, opset: int = DEFAULT_OPSE
     buffer = io.BytesIO()
     start = time.perf_counter()
     try:
-        with warnings.catch_warnings(), torch.no_grad(), _export_patches(opset):
+        with warnings.catch_warnings(), torch.no_grad(), _sigmoid_symbolic(opset):
             warnings.simplefilter("ignore")  # TracerWarnings on the shape checks, the exporter's deprecation notice
             torch.onnx.export(wrapper, sample, buffer, dynamo=False, opset_version=opset, input_names=list(INPUT_NAMES),
                               output_names=outputs, dynamic_axes=dynamic_axes, do_constant_folding=True)  # fmt: skip
@@ -283,13 +207,20 @@ def export_onnx(checkpoint: str | Path | None, output: str | Path, opset: int = 
 
     Returns:
         :func:`export_model`'s dict.
+
+    Raises:
+        OnnxError: a bad opset, no ``onnx`` package, an operator that does not export.
+        DataError: ``output`` cannot be written (checked before the export).
+        CheckpointError: the checkpoint is missing or rejected.
     """
     from ninet.checkpoint import load_checkpoint
-    from ninet.inference import default_checkpoint
+    from ninet.predict import default_checkpoint
+    from ninet.predict.batch import check_output_file
     from ninet.registry import create_model
 
     _require_onnx()
     _check_opset(opset)
+    check_output_file(Path(output))
     if checkpoint is None and variant is not None:
         return export_model(create_model(variant).eval(), output, opset, source=f"untrained {variant}")
     path = Path(checkpoint) if checkpoint is not None else default_checkpoint()

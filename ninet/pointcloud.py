@@ -2,7 +2,7 @@
 
 :func:`build_point_cloud` back-projects a left-view disparity map through :class:`~ninet.geometry.Intrinsics`
 and filters it; :func:`write_point_cloud` writes it with Open3D, atomically; :func:`summary` gives the
-numbers a person checks first. The preview picture is :mod:`ninet.render`.
+numbers a person checks first. The preview picture is :mod:`ninet.viz.render`.
 
 Coordinates: the left camera's frame, X right, Y down, Z forward, metres.
 """
@@ -24,6 +24,7 @@ from ninet.geometry import (
     depth_from_disparity,
     points_from_depth,
 )
+from ninet.io.files import atomic_write, check_output_file
 
 #: point-cloud file extensions :func:`write_point_cloud` accepts
 CLOUD_EXTENSIONS = (".ply", ".pcd")
@@ -58,7 +59,8 @@ def _name(sources: Mapping[str, str] | None, key: str) -> str:
 
 
 def _size(shape) -> str:
-    return f"{shape[0]}×{shape[1]}"
+    """``"W×H"`` (the image convention) of an (H, W, …) shape."""
+    return f"{shape[1]}×{shape[0]}"
 
 
 def _real(array, label: str, name: str, shapes: str) -> np.ndarray:
@@ -96,6 +98,17 @@ def _colors(image, shape, sources) -> np.ndarray:
     if image.dtype.kind in "iu" or np.nanmax(rgb, initial=0.0) > 1.0:
         return np.clip(rgb / 255.0, 0.0, 1.0)  # 0 … 255 integers stored as another type
     return np.clip(np.nan_to_num(rgb, nan=0.0), 0.0, 1.0)
+
+
+def _check_principal_point(intr: Intrinsics, shape, calib_name: str, disparity_name: str) -> None:
+    """DataError unless (cx, cy) lies on the image, x in [−0.5, W − 0.5] and y in [−0.5, H − 0.5]
+    (pixel centres at integers, as :mod:`ninet.geometry` has it)."""
+    height, width = shape
+    if not (-0.5 <= intr.cx <= width - 0.5 and -0.5 <= intr.cy <= height - 0.5):
+        raise DataError(
+            f"{calib_name}: principal point ({intr.cx:g}, {intr.cy:g}) px lies outside the {width}×{height} (W×H) "
+            f"disparity {disparity_name}: is this the calibration of these images, at this resolution?"
+        )
 
 
 def _edge_mask(depth: np.ndarray, valid: np.ndarray, threshold: float) -> np.ndarray:
@@ -139,6 +152,7 @@ def build_point_cloud(
     outlier_std: float = 2.0,
     normal_neighbors: int = 30,
     estimate_normals: bool = True,
+    normal_gain: float = 1.0,
     sources: Mapping[str, str] | None = None,
 ) -> PointCloud:
     """Back-project a disparity map into a filtered point cloud.
@@ -163,9 +177,10 @@ def build_point_cloud(
 
     Args:
         disparity: (H, W) left-view disparity, pixels, at the resolution of ``intr``.
-        intr: the camera; baseline in metres.
+        intr: the camera; baseline in metres; its ``size``, when known, must be the disparity's, and its
+            principal point must lie on the image.
         image: (H, W, 3) RGB (uint8, uint16 or float in [0, 1]) or (H, W) grey; the colours.
-        normals: (H, W, 3) disparity-space normals (§5), z > 0.
+        normals: (H, W, 3) disparity-space normals (§5), z > 0, of kernel gain ``normal_gain``.
         confidence: (H, W) per-pixel confidence (higher is better).
         min_disparity: pixels; keep d > min_disparity (≥ 0).
         max_depth: metres, or None for no limit.
@@ -175,15 +190,18 @@ def build_point_cloud(
         outlier_neighbors, outlier_std: parameters of filter 5.
         normal_neighbors: KNN of Open3D's normal estimation.
         estimate_normals: estimate normals when ``normals`` is None (False: ``normals`` stays None).
+        normal_gain: the kernel gain of ``normals`` (:func:`~ninet.geometry.rescale_normals`): 1 for a
+            :class:`~ninet.io.prediction.Prediction`'s, ``NINetConfig.normal_gain`` for a network's raw ones.
         sources: file names for the messages, by argument name: ``{"disparity": "disp.npy",
-            "image": "left.png", "normals": …, "confidence": …}``.
+            "image": "left.png", "normals": …, "confidence": …, "calib": "calib.txt"}``.
 
     Returns:
         The :class:`PointCloud`; empty (0 points) when every pixel is filtered out.
 
     Raises:
         DataError: an array that is not real-valued, a wrong shape or a size that differs from the
-            disparity's, naming the files (``"disp.npy: 540×960 but the image left.png is 375×1242"``).
+            disparity's, naming the files (``"disp.npy: 960×540 but the image left.png is 1242×375"``,
+            sizes W×H), a disparity of another size than ``intr.size``, or a principal point off the image.
         ConfigError: ``min_confidence`` without ``confidence``, or a negative/non-finite threshold.
     """
     disparity_name = _name(sources, "disparity")
@@ -195,6 +213,11 @@ def build_point_cloud(
             raise DataError(f"{disparity_name}: expected a (H, W) disparity map, got shape {d.shape}")
     d = d.astype(np.float64)
     shape = d.shape
+    if intr.size is not None and shape != intr.size:
+        raise DataError(
+            f"{disparity_name}: {_size(shape)} but {_name(sources, 'calib')} is for {_size(intr.size)} images (W×H)"
+        )
+    _check_principal_point(intr, shape, _name(sources, "calib"), disparity_name)
     for label, value in (("min_disparity", min_disparity), ("edge_threshold", edge_threshold)):
         if not (math.isfinite(value) and value >= 0):
             raise ConfigError(f"{label} must be a finite number ≥ 0, got {value}")
@@ -211,7 +234,7 @@ def build_point_cloud(
         _check_same_size(nd, "normals", name, shape, disparity_name)
         if nd.ndim != 3 or nd.shape[2] != 3:
             raise DataError(f"{name}: expected (H, W, 3) normals, got shape {nd.shape}")
-        camera_normals = camera_normals_from_disparity_normals(nd, d, intr)
+        camera_normals = camera_normals_from_disparity_normals(nd, d, intr, normal_gain)
     conf = None
     if confidence is not None:
         name = _name(sources, "confidence")
@@ -289,13 +312,13 @@ def _to_o3d(cloud: PointCloud):
 
 
 def check_cloud_path(path: str | os.PathLike) -> Path:
-    """``Path(path)`` if its extension is one :func:`write_point_cloud` writes, else DataError."""
-    path = Path(path)
-    if path.suffix.lower() not in CLOUD_EXTENSIONS:
-        raise DataError(
-            f"{path}: unsupported point-cloud extension {path.suffix or '(none)'!r}; supported: {', '.join(CLOUD_EXTENSIONS)}"
-        )
-    return path
+    """``Path(path)`` if :func:`write_point_cloud` can write it (:func:`ninet.io.files.check_output_file`:
+    a ``.ply`` or ``.pcd`` name, not a folder, in a folder that exists or can be created, writable).
+
+    Raises:
+        DataError: one line starting with the path, naming the problem.
+    """
+    return check_output_file(path, CLOUD_EXTENSIONS, "point-cloud")
 
 
 def write_point_cloud(path: str | os.PathLike, cloud: PointCloud) -> Path:
@@ -316,7 +339,6 @@ def write_point_cloud(path: str | os.PathLike, cloud: PointCloud) -> Path:
     path = check_cloud_path(path)
     if len(cloud) == 0:
         raise DataError(f"{path}: the point cloud is empty (every pixel was filtered out); nothing written")
-    from ninet.io._files import atomic_write
 
     def write(temporary: Path) -> None:
         try:

@@ -1,11 +1,13 @@
 """The model zoo: variant records registered once by name, and the one builder that turns them into models.
 
-Each variant is a TOML file in ``variants/`` (installed as the ``ninet.variants`` package data):
+Each variant is a TOML file in ``variants/`` (installed as the ``ninet.variants`` package data),
+named by its file name (``variants/arl-ndp.toml`` is variant ``arl-ndp``; the record never
+states its own name):
 
 .. code-block:: toml
 
-    name = "arl-ndp"
     paper_row = "NINet"
+    table1_row = 9
     max_disp = 192
     [modules]
     normal_branch = true
@@ -13,12 +15,14 @@ Each variant is a TOML file in ``variants/`` (installed as the ``ninet.variants`
     dynamic_filtering = true
     propagation = "nonlocal"
 
-Any further top-level key (e.g. ``propagation_iterations = 2``) is a :class:`NINetConfig` option.
+``table1_row`` is the record's position in the paper's Table 1 (the listing order); any further
+top-level key (e.g. ``propagation_iterations = 2``) is a :class:`NINetConfig` option.
 """
 
 from __future__ import annotations
 
 import functools
+import math
 import os
 import tomllib
 from importlib import resources
@@ -28,8 +32,6 @@ from typing import Any
 from ninet.config import NINetConfig
 from ninet.errors import ConfigError, UnknownVariantError
 
-#: Table 1's order, used for listing.
-TABLE1_ORDER = ("baseline", "r", "rd", "ra", "arl", "ldp", "ndp", "arl-ldp", "arl-ndp")
 DEFAULT_VARIANT = "arl-ndp"
 _MODULE_KEYS = ("normal_branch", "attention", "dynamic_filtering", "propagation")
 _LFS_POINTER = b"version https://git-lfs"
@@ -71,8 +73,23 @@ def _nesting(text: str) -> int:
     return deepest
 
 
+def variant_name(source: str | os.PathLike) -> str:
+    """A variant's name: its record's file name without ``.toml`` (``variants/arl-ndp.toml`` → ``arl-ndp``)."""
+    return Path(source).name.removesuffix(".toml")
+
+
 def parse_variant(text: str, source: str) -> NINetConfig:
-    """Parse one variant record (TOML text) into a config; ``source`` names it in errors."""
+    """Parse one variant record (TOML text) into a config.
+
+    Args:
+        text: the record.
+        source: its file's path: it names the variant (:func:`variant_name`) and the errors.
+    """
+    return _record(text, source)[1]
+
+
+def _record(text: str, source: str) -> tuple[int | None, NINetConfig]:
+    """``(table1_row or None, config)`` of one record."""
     if text.count("[") + text.count("{") > MAX_NESTING and _nesting(text) > MAX_NESTING:
         raise ConfigError(f"{source}: not a variant record: arrays or tables nested more than {MAX_NESTING} deep")
     try:
@@ -81,6 +98,9 @@ def parse_variant(text: str, source: str) -> NINetConfig:
         raise ConfigError(f"{source}: not valid TOML ({str(exc)[:160]})") from None
     except RecursionError:
         raise ConfigError(f"{source}: not valid TOML (arrays or tables nested too deeply)") from None
+    name = variant_name(source)
+    if "name" in data:
+        raise ConfigError(f"{source}: a variant is named by its file name ('{name}'): remove the name field")
     modules = data.pop("modules", None)
     if not isinstance(modules, dict):
         raise ConfigError(f"{source}: missing [modules] table")
@@ -92,10 +112,13 @@ def parse_variant(text: str, source: str) -> NINetConfig:
             + (f"; missing {', '.join(missing)}" if missing else "")
             + (f"; unknown {', '.join(extra)}" if extra else "")
         )
-    if "name" not in data or "max_disp" not in data:
-        raise ConfigError(f"{source}: must state name and max_disp")
+    if "max_disp" not in data:
+        raise ConfigError(f"{source}: must state max_disp")
+    row = data.pop("table1_row", None)
+    if row is not None and (isinstance(row, bool) or not isinstance(row, int) or row < 1):
+        raise ConfigError(f"{source}: table1_row must be a positive integer, got {row!r:.40}")
     try:
-        return NINetConfig.from_dict({**data, **modules})
+        return row, NINetConfig.from_dict({**data, **modules, "name": name})
     except ConfigError as exc:
         raise ConfigError(f"{source}: {exc}") from None
 
@@ -103,6 +126,10 @@ def parse_variant(text: str, source: str) -> NINetConfig:
 def decode_variant(data: bytes, source: str) -> NINetConfig:
     """Parse a variant record from a file's bytes: an empty file, a Git LFS pointer, an HTML page or
     bytes that are not UTF-8 are refused by name before the TOML parser sees them."""
+    return parse_variant(_text(data, source), source)
+
+
+def _text(data: bytes, source: str) -> str:
     if not data.strip():
         raise ConfigError(f"{source}: empty variant file")
     if data.startswith(_LFS_POINTER):
@@ -113,7 +140,7 @@ def decode_variant(data: bytes, source: str) -> NINetConfig:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ConfigError(f"{source}: not UTF-8 text (byte {exc.start}), not a TOML variant record") from None
-    return parse_variant(text.removeprefix("\ufeff"), source)
+    return text.removeprefix("\ufeff")
 
 
 def read_variant(path: str | os.PathLike) -> NINetConfig:
@@ -137,16 +164,14 @@ def read_variant(path: str | os.PathLike) -> NINetConfig:
 
 @functools.cache
 def _registry() -> dict[str, NINetConfig]:
-    found: dict[str, NINetConfig] = {}
+    """Every bundled record by name, in Table 1's order (``table1_row``; records without one after, by name)."""
+    found: list[tuple[int | float, str, NINetConfig]] = []
     for entry in resources.files("ninet.variants").iterdir():
-        if not entry.name.endswith(".toml"):
-            continue
-        config = decode_variant(entry.read_bytes(), f"variants/{entry.name}")
-        if entry.name != f"{config.name}.toml":
-            raise ConfigError(f"variants/{entry.name}: name '{config.name}' does not match the file name")
-        found[config.name] = config
-    order = {name: i for i, name in enumerate(TABLE1_ORDER)}
-    return dict(sorted(found.items(), key=lambda item: (order.get(item[0], len(order)), item[0])))
+        if entry.name.endswith(".toml"):
+            source = f"variants/{entry.name}"
+            row, config = _record(_text(entry.read_bytes(), source), source)
+            found.append((math.inf if row is None else row, config.name, config))
+    return {name: config for _, name, config in sorted(found, key=lambda item: item[:2])}
 
 
 def list_variants() -> list[str]:
@@ -169,14 +194,23 @@ def get_config(name: str, **overrides: Any) -> NINetConfig:
     return registry[name].replace(**overrides) if overrides else registry[name]
 
 
-def create_model(name: str = DEFAULT_VARIANT, **overrides: Any):
-    """Build variant ``name`` (default: NINet, arl-ndp) at the default ``lite`` width.
+def create_model(variant: str | NINetConfig = DEFAULT_VARIANT, **overrides: Any):
+    """Build a NINet from a variant name (default: NINet, arl-ndp, at the ``lite`` width) or a resolved config.
+
+    Args:
+        variant: a registered name (:func:`list_variants`) or a :class:`NINetConfig`, e.g. a
+            training run's ``TrainConfig.model`` or a checkpoint's config.
+        **overrides: config fields to change.
 
     Example:
         >>> model = create_model("baseline", width="lite", max_disp=96)
         >>> type(model).__name__
         'NINet'
+        >>> create_model(model.config).config == model.config
+        True
     """
     from ninet.models.ninet import NINet
 
-    return NINet(get_config(name, **overrides))
+    if isinstance(variant, NINetConfig):
+        return NINet(variant.replace(**overrides) if overrides else variant)
+    return NINet(get_config(variant, **overrides))

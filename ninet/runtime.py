@@ -1,4 +1,8 @@
-"""Process-wide CPU settings of the fast path: one thread per usable core, and a malloc that keeps memory.
+"""Where and how a model runs: the device, the precision (autocast, memory format) and the CPU settings of
+the fast path (one thread per usable core, and a malloc that keeps memory).
+
+Precision: bf16 autocast + channels_last on CPUs with native bf16 (AMX/AVX512-BF16), bf16 or fp16 (with a
+GradScaler, in training) on CUDA, fp32 otherwise.
 
 glibc returns every freed block above its mmap threshold (≤ 32 MiB) to the kernel, so each forward pass
 maps hundreds of MB afresh and page-faults on first touch: ≈130 k minor faults per lite 576×960 forward
@@ -7,6 +11,7 @@ measured here. Raising the mmap and trim thresholds lets the allocator reuse tho
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import ctypes.util
 import os
@@ -14,6 +19,8 @@ import sys
 from dataclasses import dataclass
 
 import torch
+
+from ninet.errors import ConfigError
 
 _M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3
 #: glibc's largest accepted mmap threshold on 64-bit systems
@@ -58,11 +65,95 @@ def configure_cpu(threads: int | None = None) -> CpuSettings:
     """Set torch's intra-op threads (``threads`` or every usable core) and tune glibc malloc, once per process.
 
     Calling again with another ``threads`` only changes the thread count.
+
+    Raises:
+        ConfigError: ``threads`` below 1.
     """
     global _settings
+    if threads is not None and threads < 1:
+        raise ConfigError(f"--threads {threads}: must be at least 1 (or leave it out: every usable core, {usable_cores()})")
     wanted = threads or usable_cores()
     if torch.get_num_threads() != wanted:
         torch.set_num_threads(wanted)
     tuned = _settings.malloc_tuned if _settings is not None else _tune_glibc_malloc()
     _settings = CpuSettings(threads=torch.get_num_threads(), malloc_tuned=tuned)
     return _settings
+
+
+# -- device and precision --------------------------------------------------------------------------
+
+
+#: the precision names every command and predictor accepts
+PRECISIONS = ("auto", "fp32", "bf16", "fp16")
+#: the device names: "cuda:N" is also accepted
+DEVICES = ("auto", "cpu", "cuda")
+
+
+def check_precision(name: str) -> str:
+    """``name`` if it is one of :data:`PRECISIONS`.
+
+    Raises:
+        ConfigError: any other name ("fp8", "xyz"): one line listing the known ones.
+    """
+    if name not in PRECISIONS:
+        raise ConfigError(f"--precision {name}: unknown precision; choose {', '.join(PRECISIONS)}")
+    return name
+
+
+def resolve_device(name: str) -> torch.device:
+    """"auto" → cuda if available, else cpu; "cpu", "cuda", "cuda:N" as they are.
+
+    Raises:
+        ConfigError: an unknown name ("tpu", "cuda:x"), CUDA asked for without a CUDA device, or
+            "cuda:N" beyond the devices there are.
+    """
+    text = str(name).strip().lower()
+    kind, colon, index = text.partition(":")
+    if kind not in DEVICES or (colon and (kind != "cuda" or not index.isdigit())):
+        raise ConfigError(f"--device {name}: unknown device; choose auto, cpu, cuda or cuda:N")
+    if kind == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if kind == "cuda":
+        if not torch.cuda.is_available():
+            raise ConfigError(f"--device {name}: no CUDA device is available (torch {torch.__version__})")
+        if index and int(index) >= torch.cuda.device_count():
+            last = torch.cuda.device_count() - 1
+            raise ConfigError(f"--device {name}: no such CUDA device (this machine has {'cuda:0' if last == 0 else f'cuda:0…cuda:{last}'})")
+    return torch.device(text)
+
+
+def cpu_has_bf16() -> bool:
+    """Whether this CPU runs bf16 natively (oneDNN's AMX or AVX512-BF16 path)."""
+    try:
+        return bool(torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):
+        return False
+
+
+def resolve_precision(name: str, device: torch.device) -> str:
+    """"auto" → bf16 where the device runs it natively (fp16 on CUDA without bf16), else fp32.
+
+    Raises:
+        ConfigError: a name that is not one of :data:`PRECISIONS` (:func:`check_precision`), fp16 on CPU.
+    """
+    check_precision(name)
+    if name == "auto":
+        if device.type == "cuda":
+            return "bf16" if torch.cuda.is_bf16_supported() else "fp16"
+        return "bf16" if cpu_has_bf16() else "fp32"
+    if name == "fp16" and device.type == "cpu":
+        raise ConfigError("--precision fp16 needs CUDA; on CPU use bf16 or fp32")
+    return name
+
+
+def autocast(precision: str, device: torch.device):
+    """The autocast context of ``precision`` (a no-op for fp32)."""
+    if precision == "fp32":
+        return contextlib.nullcontext()
+    dtype = torch.bfloat16 if precision == "bf16" else torch.float16
+    return torch.autocast(device.type, dtype=dtype)
+
+
+def memory_format(precision: str, device: torch.device) -> torch.memory_format:
+    """channels_last where it pays (bf16 on CPU: oneDNN's fast convolutions; any CUDA run)."""
+    return torch.channels_last if precision != "fp32" or device.type == "cuda" else torch.contiguous_format

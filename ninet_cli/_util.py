@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import json
-from typing import Any
+from typing import Annotated, Any
 
+import typer
 from rich.console import Console
 
 from ninet.errors import DataError
@@ -18,6 +19,11 @@ def print_json(obj: Any) -> None:
     print(json.dumps(obj, indent=2, default=str))
 
 
+def plural(count: int, noun: str, many: str | None = None) -> str:
+    """``plural(1, "image")`` → "1 image", ``plural(3, "image")`` → "3 images"."""
+    return f"{count} {noun if count == 1 else (many or noun + 's')}"
+
+
 def parse_size(text: str) -> tuple[int, int]:
     """``"320x640"`` → (320, 640)."""
     try:
@@ -27,3 +33,32 @@ def parse_size(text: str) -> tuple[int, int]:
     if height < 16 or width < 16:
         raise DataError(f"size '{text}' is too small (at least 16x16)")
     return height, width
+
+
+# -- options shared by several commands: declared once, used as ``precision: Precision = "auto"`` --
+
+PRECISIONS = ("auto", "fp32", "bf16", "fp16")
+
+
+def _check_precision(value: str) -> str:
+    if value not in PRECISIONS:
+        raise typer.BadParameter(f"'{value}' is not one of {', '.join(PRECISIONS)}")
+    return value
+
+
+def _check_device(value: str) -> str:
+    name = value.strip().lower()
+    kind, _, index = name.partition(":")
+    if kind not in ("auto", "cpu", "cuda") or (index and (kind != "cuda" or not index.isdigit())):
+        raise typer.BadParameter(f"'{value}' is not auto, cpu, cuda or cuda:N")
+    return name
+
+
+Precision = Annotated[
+    str,
+    typer.Option(
+        help="auto (bf16 on CPUs with native bf16, else fp32; fp16 autocast on CUDA) | fp32 | bf16 | fp16 (CUDA).",
+        callback=_check_precision,
+    ),
+]
+Device = Annotated[str, typer.Option(help="auto | cpu | cuda | cuda:N.", callback=_check_device)]

@@ -10,19 +10,19 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from ninet.errors import ConfigError
-from ninet_cli._util import console, err_console, parse_size, print_json
+from ninet_cli._util import Device, Precision, console, err_console, parse_size, plural, print_json
 
 
 def bench_command(
     variant: Annotated[str, typer.Option(help="Model variant (see `ninet variants`).")] = "arl-ndp",
     width: Annotated[str, typer.Option(help="lite or full channel width.")] = "lite",
     size: Annotated[str, typer.Option(help="Pair size HxW.")] = "576x960",
-    precision: Annotated[str, typer.Option(help="auto, fp32, bf16 or fp16 (CUDA).")] = "auto",
-    device: Annotated[str, typer.Option(help="auto, cpu, cuda or cuda:N.")] = "auto",
+    precision: Precision = "auto",
+    device: Device = "auto",
     repeats: Annotated[int, typer.Option(help="Timed calls (after the warm-up).")] = 10,
     warmup: Annotated[int, typer.Option(help="Untimed calls first.")] = 2,
     checkpoint: Annotated[Optional[Path], typer.Option(help="Time this checkpoint instead.")] = None,
-    threads: Annotated[Optional[int], typer.Option(help="CPU threads (default: every usable core).")] = None,
+    threads: Annotated[Optional[int], typer.Option(help="CPU threads, at least 1 (default: every usable core).")] = None,
     compile_model: Annotated[bool, typer.Option("--compile", help="torch.compile the model first.")] = False,
     cuda_graphs: Annotated[bool, typer.Option("--cuda-graphs", help="torch.compile mode reduce-overhead (CUDA).")] = False,
     profile: Annotated[bool, typer.Option("--profile", help="Print the top operators of one call.")] = False,
@@ -45,14 +45,14 @@ def bench_command(
     if json_output:
         print_json({**result.to_dict(), "profile": rows})
         return
-    table = Table(title=f"ninet bench: {result.variant} ({result.width}, {result.weights}) at {size}", show_header=False)
+    table = Table(title=f"ninet bench: {result.variant} ({result.width}, {result.weights}) at {result.size[1]}×{result.size[0]}", show_header=False)
     table.add_column("what", style="bold")
     table.add_column("value")
-    table.add_row("device", f"{result.device} · {result.machine.get('gpu') or result.machine.get('cpu')} · {result.threads} threads")
+    table.add_row("device", f"{result.device} · {result.machine.get('gpu') or result.machine.get('cpu')} · {plural(result.threads, 'thread')}")
     table.add_row("precision", f"{result.precision}{' · compiled ' + result.compiled if result.compiled != 'no' else ''}")
     table.add_row("median (end to end)", f"{result.median_s * 1e3:.1f} ms  (network {result.network_median_s * 1e3:.1f} ms)")
     table.add_row("spread", f"min {result.min_s * 1e3:.1f} · p25 {result.p25_s * 1e3:.1f} · p75 {result.p75_s * 1e3:.1f} · "
-                  f"max {result.max_s * 1e3:.1f} ms over {result.repeats} calls")  # fmt: skip
+                  f"max {result.max_s * 1e3:.1f} ms over {plural(result.repeats, 'call')}")  # fmt: skip
     table.add_row("throughput", f"{result.pairs_per_s:.2f} pairs/s")
     table.add_row("peak memory", f"{result.peak_mem_mb:.0f} MB ({'max allocated' if 'cuda' in result.device else 'process RSS'}; "
                   f"{result.activation_mem_mb:.0f} MB added by inference)")  # fmt: skip

@@ -8,18 +8,19 @@ from typing import Annotated, Optional
 
 import typer
 
-from ninet.demo import run_demo
-from ninet_cli._util import console, print_json
+from ninet_cli._util import Device, Precision, console, print_json
 
 
 def demo_command(
     out: Annotated[Path, typer.Option("-o", "--out", help="Output folder.")] = Path("demo"),
     checkpoint: Annotated[Optional[Path], typer.Option(help="A checkpoint instead of the bundled model.")] = None,
-    device: Annotated[str, typer.Option(help="auto | cpu | cuda.")] = "auto",
-    precision: Annotated[str, typer.Option(help="auto | fp32 | bf16 | fp16.")] = "auto",
+    device: Device = "auto",
+    precision: Precision = "auto",
     json_output: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
     """Render a synthetic pair with exact ground truth, infer it, build and render its point cloud."""
+    from ninet.demo import run_demo
+
     start = time.perf_counter()
     result = run_demo(out, checkpoint, device, precision)
     result["timings"]["total_s"] = time.perf_counter() - start

@@ -3,19 +3,21 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-from rich.table import Table
 
-from ninet.eval_metrics import METRICS
-from ninet.evaluate import EvalReport, evaluate
-from ninet_cli._util import console, err_console, print_json
+from ninet_cli._util import Device, Precision, console, err_console, plural, print_json
 
-#: how the table prints each metric
+if TYPE_CHECKING:
+    from rich.table import Table
+
+    from ninet.eval import EvalReport
+    from ninet.eval.breakdown import BreakdownRun
+
+#: how the table prints each metric (EPE is Middlebury's "avgerr", RMSE its "rms")
 _LABELS = {
-    "epe": "EPE px", "avgerr": "AvgErr px", "rmse": "RMSE px", "bad1": "bad-1 % (P1)", "bad2": "bad-2 %",
+    "epe": "EPE (avgerr) px", "rmse": "RMSE (rms) px", "bad1": "bad-1 % (P1)", "bad2": "bad-2 %",
     "bad3": "bad-3 % (P3)", "bad4": "bad-4 %", "d1": "D1 %", "pixels": "pixels", "normal_mean": "normal mean °",
     "normal_median": "normal median °", "normal_pixels": "normal pixels",
 }  # fmt: skip
@@ -35,9 +37,20 @@ def _counts(counts: dict[str, int]) -> str:
     return ", ".join(f"{k} ×{v}" for k, v in counts.items())
 
 
+def method_line(report: EvalReport) -> str:
+    """What ran: ``"network PATH (variant V, width W), fp32 on cpu"`` or ``"OpenCV SGBM, holes filled"``."""
+    if report.method == "network":
+        return f"network {report.checkpoint}, {report.precision} on {report.device}"
+    return "OpenCV SGBM, holes filled"
+
+
 def totals_table(report: EvalReport) -> Table:
-    """Rows = metrics, columns = the regions the data had."""
-    table = Table(title=f"ninet eval {report.spec}")
+    """Rows = metrics, columns = the regions the data had; the title names the spec and the method."""
+    from rich.table import Table
+
+    from ninet.eval import METRICS
+
+    table = Table(title=f"ninet eval {report.spec}: {method_line(report)}")
     table.add_column("metric")
     for region in report.totals:
         table.add_column(region, justify="right")
@@ -46,6 +59,23 @@ def totals_table(report: EvalReport) -> Table:
             table.add_row(
                 _LABELS.get(metric, metric), *(_fmt(metric, values.get(metric)) for values in report.totals.values())
             )
+    return table
+
+
+def breakdown_table(run: BreakdownRun) -> Table:
+    """Rows = ground-truth disparity bins and regions, columns = metrics, the methods side by side."""
+    from rich import box
+    from rich.table import Table
+
+    short = {"share": "share %", "epe": "EPE px", "bad2": "bad-2 %", "bad3": "bad-3 %", "d1": "D1 %"}
+    columns, rows = run.table()
+    table = Table(title=f"error breakdown: {' vs '.join(run.breakdowns)}", box=box.SIMPLE_HEAD, pad_edge=False)
+    table.add_column("pixels", no_wrap=True)
+    for metric, method in columns:
+        table.add_column(short[metric] if metric == "share" else f"{method}\n{short[metric]}", justify="right")
+    share = lambda v: "–" if v is None else f"{v:.1f}"  # noqa: E731
+    for name, cells in rows:
+        table.add_row(name, *(share(v) if m == "share" else _fmt(m, v) for (m, _), v in zip(columns, cells)))
     return table
 
 
@@ -74,14 +104,36 @@ def eval_command(
             min=1,
         ),
     ] = None,
-    precision: Annotated[str, typer.Option(help="fp32, bf16, fp16 (CUDA) or auto.")] = "fp32",
-    device: Annotated[str, typer.Option(help="cpu, cuda, cuda:N or auto.")] = "cpu",
+    precision: Precision = "fp32",  # eval's defaults are fp32 on the CPU: reproducible numbers
+    device: Device = "cpu",
     limit: Annotated[int | None, typer.Option(help="Evaluate only the first N pairs.", min=1)] = None,
     border_px: Annotated[
         int, typer.Option(help="Border region: pixels within this distance of a ground-truth discontinuity.", min=0)
     ] = 2,
+    breakdown: Annotated[
+        bool,
+        typer.Option(
+            "--breakdown", help="Also break the errors down by ground-truth disparity and region (in --json too)."
+        ),
+    ] = False,
+    compare: Annotated[
+        str | None,
+        typer.Option(help="Run this method too (sgbm) on the same pairs, side by side; implies --breakdown."),
+    ] = None,
+    breakdown_png: Annotated[
+        Path | None,
+        typer.Option(
+            "--breakdown-png",
+            help="Write the error maps and charts here (default with --breakdown: next to --csv); implies --breakdown.",
+        ),
+    ] = None,
 ) -> None:
-    """Evaluate a checkpoint or SGBM on SPEC: EPE, RMSE, bad-1…4, D1, AvgErr and normal error per region."""
+    """Evaluate a checkpoint or SGBM on SPEC: EPE, RMSE, bad-1…4, D1 and normal error per region."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    from ninet.eval import evaluate
+    from ninet.eval.breakdown import evaluate_breakdown
+
     options = {
         "checkpoint": checkpoint,
         "method": method,
@@ -92,8 +144,16 @@ def eval_command(
         "limit": limit,
         "border_px": border_px,
     }
+    breakdown = breakdown or compare is not None or breakdown_png is not None
+    methods = [method, *([compare] if compare is not None else [])]
+
+    def measure(**progress):  # the report, or the breakdown run whose .report it is
+        if not breakdown:
+            return evaluate(spec, **options, **progress)
+        return evaluate_breakdown(spec, methods, **{k: v for k, v in options.items() if k != "method"}, **progress)
+
     if json_output:
-        report = evaluate(spec, **options)
+        result = measure()
     else:
         columns = (
             TextColumn("evaluating"),
@@ -105,22 +165,23 @@ def eval_command(
         # off when stderr is not a terminal: rich would leave an empty line there, before any error line
         with Progress(*columns, console=err_console, transient=True, disable=not err_console.is_terminal) as bar:
             task = bar.add_task("eval", total=None)
-            report = evaluate(
-                spec, **options, progress=lambda done, total: bar.update(task, completed=done, total=total)
-            )
+            result = measure(progress=lambda done, total: bar.update(task, completed=done, total=total))
+    report = result.report if breakdown else result
     if csv is not None:
         report.write_csv(csv)
+    if breakdown and (breakdown_png or csv) is not None:
+        png = breakdown_png or csv.with_name(csv.stem + "_breakdown.png")
+        result.write_picture(png, f"ninet eval {spec} --breakdown: {' vs '.join(methods)}")
+        err_console.print(f"wrote the breakdown picture to {png}", highlight=False)
     if json_output:
         print_json(report.to_json())
         if csv is not None:
-            err_console.print(f"wrote {len(report.rows)} rows to {csv}", highlight=False)
+            err_console.print(f"wrote {plural(len(report.rows), 'row')} to {csv}", highlight=False)
         return
     console.print(totals_table(report))
-    what = report.checkpoint if report.method == "network" else "OpenCV SGBM, holes filled"
-    console.print(f"{report.method}: {what}", highlight=False)
     splits = ", ".join(f"{s}" for s in report.splits.values())
     console.print(
-        f"{len(report.rows)} images ({splits}) in {report.seconds:.1f} s; occlusion: {_counts(report.occlusion_sources)}; border: {_counts(report.border_sources)}",
+        f"{plural(len(report.rows), 'image')} ({splits}) in {report.seconds:.1f} s; occlusion: {_counts(report.occlusion_sources)}; border: {_counts(report.border_sources)}",
         highlight=False,
     )
     if report.density is not None:
@@ -130,4 +191,12 @@ def eval_command(
     for skipped in report.skipped:
         console.print(f"[yellow]•[/] skipped {skipped}", highlight=False)
     if csv is not None:
-        console.print(f"wrote {len(report.rows)} rows to {csv}", highlight=False)
+        console.print(f"wrote {plural(len(report.rows), 'row')} to {csv}", highlight=False)
+    if breakdown:
+        console.print(breakdown_table(result))
+        fits = (
+            f"{m} a = {b['fit']['a']:.3f}, b = {b['fit']['b']:+.2f} px"
+            for m, b in result.breakdowns.items()
+            if b["fit"]["a"] is not None
+        )
+        console.print(f"least squares pred = a·gt + b: {'; '.join(fits)}", highlight=False)

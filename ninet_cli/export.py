@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from ninet.errors import OnnxError
-from ninet.export import DEFAULT_OPSET, MAX_OPSET, MIN_OPSET, export_onnx
+from ninet.onnx_format import DEFAULT_OPSET, MAX_OPSET, MIN_OPSET
 from ninet_cli._util import console
 
 #: the check's pass mark, max |ONNX − PyTorch fp32| disparity on the sample pair (px). Rounding alone gives
@@ -28,7 +28,15 @@ def export_command(
         float, typer.Option(help="Largest disparity difference (px) the check accepts.")
     ] = DEFAULT_TOLERANCE,
 ) -> None:
-    """Export to ONNX (fp32, dynamic batch/height/width; inputs padded to a multiple of 64) for `ninet infer --onnx`."""
+    """Export to ONNX (fp32, dynamic batch/height/width; inputs padded to a multiple of 64) for `ninet infer --onnx`.
+
+    The export is fp32 on the CPU by definition and checked against PyTorch fp32 on the CPU, so it
+    takes no --device or --precision.
+    """
+    from ninet.export import export_onnx
+
+    if not tolerance > 0:
+        raise OnnxError(f"--tolerance {tolerance}: must be a positive number of pixels")
     result = export_onnx(checkpoint, output, opset)
     meta = result["metadata"]
     console.print(
@@ -37,7 +45,7 @@ def export_command(
     )
     if not check:
         return
-    from ninet.onnx_runtime import compare_with_pytorch
+    from ninet.predict.onnx import compare_with_pytorch
 
     report = compare_with_pytorch(output, checkpoint)
     h, w = report["size"]

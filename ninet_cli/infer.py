@@ -8,54 +8,22 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.markup import escape
 
-from ninet.data.folder import glob_by_key, images_by_stem
-from ninet.errors import DataError, OnnxError
-from ninet.inference import Predictor, write_prediction
-from ninet.onnx_runtime import OnnxPredictor
-from ninet_cli._util import console, err_console
+from ninet.errors import DataError
+from ninet_cli._util import Device, Precision, console, err_console, plural
 
 
-def find_pairs(left: Optional[Path], right: Optional[Path], left_glob: Optional[str], right_glob: Optional[str]) -> list[tuple[str, Path, Path]]:
-    """``[(name, left, right)]``; name "" for a single pair (outputs go straight into OUT)."""
-    if left_glob or right_glob:
-        if not (left_glob and right_glob):
-            raise DataError("give both --left GLOB and --right GLOB")
-        lefts, rights = glob_by_key(left_glob), glob_by_key(right_glob)
-    elif left is None or right is None:
-        raise DataError("give LEFT and RIGHT (two images or two folders), or --left GLOB --right GLOB")
-    elif left.is_dir() and right.is_dir():
-        lefts, rights = images_by_stem(left), images_by_stem(right)
-    else:
-        for path in (left, right):
-            if not path.exists():
-                raise DataError(f"{path}: no such file")
-        return [("", left, right)]
-    missing = sorted(set(lefts) - set(rights))
-    if missing:
-        raise DataError(f"{lefts[missing[0]]}: no matching right image ({len(missing)} left images unmatched)")
-    if not lefts:
-        raise DataError(f"no images matched {left_glob or left}")
-    return [(key, lefts[key], rights[key]) for key in lefts]
+def open_infer_predictor(checkpoint: Path | None, onnx: Path | None, variant: str | None, device: str, precision: str,
+                         max_disp: float | None, tile: str = "auto"):  # fmt: skip
+    """The options' predictor: ``--onnx`` FILE, ``--checkpoint`` (default: the bundled model), or with
+    ``--variant`` alone an untrained model of that variant; ``--variant`` otherwise checks the file's."""
+    from ninet.predict import NetworkPredictor, open_predictor
 
-
-def check_onnx_options(onnx: Path, checkpoint: Path | None, device: str, precision: str) -> None:
-    """Refuse the options that do not apply to ``--onnx`` (before any file is read)."""
-    if checkpoint is not None:
-        raise OnnxError(f"{onnx}: --onnx and --checkpoint are mutually exclusive (the ONNX file holds the weights)")
-    if device not in ("auto", "cpu"):
-        raise OnnxError(f"{onnx}: --onnx runs on onnxruntime's CPU provider; --device {device} is not available")
-    if precision not in ("auto", "fp32"):
-        raise OnnxError(f"{onnx}: the ONNX export is fp32; --precision {precision} is not available")
-
-
-def onnx_predictor(onnx: Path, variant: str | None, max_disp: float | None) -> OnnxPredictor:
-    """An :class:`OnnxPredictor` for ``--onnx``; ``--variant`` checks the file's variant."""
-    predictor = OnnxPredictor(onnx, max_disp)
-    if variant is not None and predictor.variant != variant:
-        raise OnnxError(f"{onnx}: holds variant '{predictor.variant}', not the requested '{variant}'")
-    return predictor
+    if onnx is None and checkpoint is None and variant is not None:
+        return NetworkPredictor.untrained(variant, device=device, precision=precision, max_disp=max_disp, tile=tile)
+    method = "onnx" if onnx is not None else "network"
+    return open_predictor(method, checkpoint, onnx, variant, device=device, precision=precision, max_disp=max_disp, tile=tile)
 
 
 def infer_command(
@@ -67,38 +35,44 @@ def infer_command(
     checkpoint: Annotated[Optional[Path], typer.Option(help="A ninet checkpoint (default: the bundled model).")] = None,
     onnx: Annotated[Path | None, typer.Option("--onnx", help="A `ninet export` ONNX file, run on onnxruntime (CPU).")] = None,
     variant: Annotated[Optional[str], typer.Option(help="Check the checkpoint is this variant (alone: untrained).")] = None,
-    device: Annotated[str, typer.Option(help="auto | cpu | cuda.")] = "auto",
-    precision: Annotated[str, typer.Option(help="auto | fp32 | bf16 | fp16.")] = "auto",
-    max_disp: Annotated[Optional[float], typer.Option(help="Mark predictions above this many px invalid.")] = None,
+    device: Device = "auto",
+    precision: Precision = "auto",
+    max_disp: Annotated[Optional[float], typer.Option(help="Mark predictions above this many px (> 0) invalid.")] = None,
+    tile: Annotated[str, typer.Option(
+        help="auto: run a pair too large for the memory in overlapping tiles; off: never (refuse it); HxW: tiles of that size.",
+    )] = "auto",  # fmt: skip
 ) -> None:
-    """Predict disparity (disp.npy/.png, disp_kitti.png), normals and confidence at the input's exact size."""
-    from ninet import io
+    """Predict disparity (disp.npy/.png, disp_kitti.png), normals and confidence at the input's exact size.
 
-    if onnx is not None:
-        check_onnx_options(onnx, checkpoint, device, precision)
+    Everything is checked before the network runs (the images exist, the output folder can be
+    written, the options); a bad pair in a folder batch is listed at the end, the others are written.
+    """
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from ninet.predict.batch import check_output_folder, find_pairs, infer_pairs
+
     pairs = find_pairs(left, right, left_glob, right_glob)
-    if onnx is not None:
-        predictor = onnx_predictor(onnx, variant, max_disp)
-    else:
-        predictor = Predictor(checkpoint, variant, device, precision, max_disp)
-        if predictor.notice:
-            err_console.print(f"note: {predictor.notice}")
-    seconds, total_start = [], time.perf_counter()
+    check_output_folder(out, [name for name, _, _ in pairs])
+    predictor = open_infer_predictor(checkpoint, onnx, variant, device, precision, max_disp, tile)
+    if predictor.notice:
+        err_console.print(f"note: {predictor.notice}", highlight=False)
+    total_start = time.perf_counter()
     with Progress(TextColumn("inferring"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), console=err_console,
-                  disable=len(pairs) == 1) as bar:  # fmt: skip
+                  transient=True, disable=len(pairs) == 1 or not err_console.is_terminal) as bar:  # fmt: skip
         task = bar.add_task("infer", total=len(pairs))
-        for name, left_path, right_path in pairs:
-            left_image, right_image = io.read_image(left_path), io.read_image(right_path)
-            if left_image.shape != right_image.shape:
-                raise DataError(f"{right_path}: {right_image.shape[1]}×{right_image.shape[0]}, but the left view {left_path} is {left_image.shape[1]}×{left_image.shape[0]}")
-            prediction = predictor.predict(left_image, right_image)
-            written = write_prediction(out / name if name else out, prediction, left_image)
-            seconds.append(prediction.seconds)
-            bar.advance(task)
-    h, w = prediction.disparity.shape
-    where = out if len(pairs) == 1 else f"{out}/<name>/"
-    console.print(f"{len(pairs)} pair(s) at {w}×{h} → {where}: {', '.join(written)}")
-    console.print(
-        f"model {predictor.source} on {predictor.device} {predictor.precision}: median {statistics.median(seconds):.3f} s/pair"
-        f" (network), {(time.perf_counter() - total_start) / len(pairs):.3f} s/pair end to end"
-    )
+        result = infer_pairs(predictor, pairs, out, note=lambda line: err_console.print(f"note: {line}", highlight=False),
+                             done=lambda: bar.advance(task))  # fmt: skip
+    done = len(result.seconds)
+    if done:
+        h, w = result.size
+        where = out if len(pairs) == 1 else f"{out}/<name>/"
+        console.print(f"{plural(done, 'pair')} at {w}×{h} → {where}: {', '.join(result.written)}", highlight=False)
+        console.print(
+            f"model {predictor.source} on {predictor.device} {predictor.precision}: median {statistics.median(result.seconds):.3f} s/pair"
+            f" (network), {(time.perf_counter() - total_start) / len(pairs):.3f} s/pair end to end",
+            highlight=False,
+        )
+    if result.failures:
+        for line in result.failures:
+            err_console.print(f"[bold red]error:[/] {escape(line)}", markup=True, highlight=False)
+        raise DataError(f"{len(result.failures)} of {plural(len(pairs), 'pair')} failed (listed above); {done} written to {out}")

@@ -6,9 +6,6 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.table import Table
-
-from ninet.checkpoint import read_metadata, read_tensors
 from ninet_cli._util import console, print_json
 
 
@@ -17,6 +14,10 @@ def info_command(
     json_output: Annotated[bool, typer.Option("--json", help="Print the metadata as JSON.")] = False,
 ) -> None:
     """Show a checkpoint's variant, config, versions, metrics and size."""
+    from rich.table import Table
+
+    from ninet.checkpoint import read_metadata, read_tensors
+
     meta = read_metadata(checkpoint)
     tensors = read_tensors(checkpoint)
     meta = {**meta, "tensors": len(tensors), "values": sum(t.numel() for t in tensors.values())}

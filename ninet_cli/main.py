@@ -56,9 +56,11 @@ def main(argv: list[str] | None = None) -> int:
     except typer.Abort:
         err_console.print("aborted")
         return 130
-    except Exception as exc:  # usage errors: typer's (vendored) click exceptions show themselves
-        if hasattr(exc, "show") and hasattr(exc, "exit_code"):
-            exc.show()
+    except Exception as exc:  # usage errors (typer's vendored click): one line naming the command
+        if hasattr(exc, "format_message") and hasattr(exc, "exit_code"):
+            ctx = getattr(exc, "ctx", None)
+            where = f"{ctx.command_path}: " if ctx is not None else ""
+            err_console.print(f"[bold red]error:[/] {escape(where + exc.format_message())}", markup=True, highlight=False)
             return exc.exit_code
         raise
 

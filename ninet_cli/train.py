@@ -2,77 +2,55 @@
 
 from __future__ import annotations
 
-import contextlib
 import os
 from pathlib import Path
-from typing import Annotated, Any, Optional
+from typing import Annotated, Optional
 
 import typer
-from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from ninet.checkpoint import read_metadata
 from ninet.config import DEFAULT_WIDTH
-from ninet.errors import ConfigError
-from ninet.registry import DEFAULT_VARIANT, get_config
-from ninet.train.config import TrainConfig
-from ninet.train.run_dir import CONFIG
-from ninet.train import distributed as dist_utils
-from ninet.train.trainer import Trainer
-from ninet_cli._util import console, err_console
-from ninet_cli._util import parse_size
-
+from ninet.errors import ConfigError, DataError
+from ninet.registry import DEFAULT_VARIANT
+from ninet.train.config import DEFAULT_STEPS, PRESETS, TrainConfig
+from ninet_cli._progress import TrainingProgress
+from ninet_cli._util import Device, Precision, console, err_console, parse_size, plural
 
 #: exit code of a run stopped by consecutive bad steps (distinct from 1, a crash, and 2, bad input)
 DIVERGED_EXIT = 3
 
-
-class ProgressEvents:
-    """Draws the run as a rich progress bar: loss, EPE, lr, samples/s, ETA; validation lines above it."""
-
-    def __init__(self, progress: Progress):
-        self.progress = progress
-        self.task = None
-
-    def started(self, info: dict[str, Any]) -> None:
-        console.print(
-            f"run {info['run_dir']}: {info['total_steps']} steps from {info['start_step']}"
-            f" ({info['normal_steps']} normal pre-training), {info['train_pairs']} training pairs,"
-            f" effective batch {info['effective_batch']} on {info['world_size']} process(es),"
-            f" {info['device']} {info['precision']}"
-        )
-        self.task = self.progress.add_task("train", total=info["total_steps"], completed=info["start_step"], stats="")
-
-    def stepped(self, row: dict[str, Any]) -> None:
-        stats = f"loss {row['loss']:.3f}  EPE {row['epe']:.2f}  lr {row['lr']:.1e}  {row['samples_per_s']:.1f} samples/s"
-        self.progress.update(self.task, completed=row["step"], stats=stats)
-
-    def validated(self, row: dict[str, Any]) -> None:
-        fmt = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
-        self.progress.console.print(f"step {row['step']}: val EPE {fmt(row['epe'])}  bad-1 {fmt(row['bad1'])} %  bad-3 {fmt(row['bad3'])} %")
-
-    def note(self, text: str) -> None:
-        self.progress.console.print(f"[yellow]{escape(text)}[/]")  # a note may hold paths with [brackets]
+_SCENEFLOW = PRESETS["sceneflow"]
+_CROP = f"{TrainConfig.crop[0]}x{TrainConfig.crop[1]}"
 
 
-def training_progress(label: str = "training") -> Progress:
-    """The progress bar of a training run: steps, loss/EPE/lr/samples-per-s, elapsed, ETA."""
-    columns = (TextColumn(label), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[stats]}"),
-               TimeElapsedColumn(), TimeRemainingColumn())  # fmt: skip
-    return Progress(*columns, console=err_console)
+def given_options(ctx: typer.Context) -> dict[str, str]:
+    """The options typed on the command line: parameter name → its option (``"batch_size"`` → ``"--batch-size"``)."""
+    given = {}
+    for param in ctx.command.params:
+        source = ctx.get_parameter_source(param.name)
+        if source is not None and source.name in ("COMMANDLINE", "ENVIRONMENT"):
+            given[param.name] = param.opts[0]
+    return given
 
 
-def run_training(config: TrainConfig, run_path: Path | None = None, resume: bool = False) -> int:
-    progress = training_progress()
-    # one bar per job: under torchrun only rank 0 draws (RANK is set before the process group exists)
-    events = ProgressEvents(progress) if int(os.environ.get("RANK", "0")) == 0 else None
-    # built before the bar is drawn, so a bad argument is one clean error line
-    trainer = Trainer(config, run_path=run_path, resume=resume, events=events, handle_signals=True)
+def parse_crop(text: str, option: str = "--crop") -> tuple[int, int]:
+    """``"256x512"`` → (256, 512); a bad size → one ConfigError line naming ``option``."""
     try:
-        with progress if events is not None else contextlib.nullcontext():
-            result = trainer.fit()
+        return parse_size(text)
+    except DataError as exc:
+        raise ConfigError(f"{option}: {exc}") from None
+
+
+def run_training(job: TrainConfig | Path, steps: int | None = None) -> int:
+    """Start (a config) or resume (a run folder) a run with its progress shown; the exit code of how it ended."""
+    from ninet.train import run
+
+    # one display per job: under torchrun only rank 0 shows (RANK is set before the process group exists)
+    events = TrainingProgress() if int(os.environ.get("RANK", "0")) == 0 else None
+    try:
+        result = run(job, steps, events=events, handle_signals=True)
     finally:
-        dist_utils.shutdown(trainer.dist)
+        if events is not None:
+            events.close()
     if events is None:  # another rank: rank 0 reports
         return DIVERGED_EXIT if result.status == "diverged" else 0
     if result.status == "diverged":
@@ -82,32 +60,40 @@ def run_training(config: TrainConfig, run_path: Path | None = None, resume: bool
         console.print(result.message)
         return 0
     best = f", best val EPE {result.best_epe:.3f} px" if result.best_epe is not None else ""
-    console.print(f"done: {result.step} steps{best}, {result.skipped_steps} skipped; checkpoints in {result.run_dir}")
+    console.print(f"done: {plural(result.step, 'step')}{best}, {result.skipped_steps} skipped; checkpoints in {result.run_dir}")
     return 0
 
 
 def train_command(
+    ctx: typer.Context,
     variant: Annotated[str, typer.Option(help="Variant name (ninet variants).")] = DEFAULT_VARIANT,
     data: Annotated[str, typer.Option(help="Dataset spec(s), comma-joined; default synthetic scenes.")] = "synth",
     val: Annotated[Optional[str], typer.Option(help="Validation dataset spec (default: held-out synthetic).")] = None,
-    epochs: Annotated[Optional[float], typer.Option(help="Run length in epochs.")] = None,
-    steps: Annotated[Optional[int], typer.Option(help="Run length in steps (wins over --epochs).")] = None,
-    batch_size: Annotated[Optional[int], typer.Option(help="Batch size per process.")] = None,
-    crop: Annotated[Optional[str], typer.Option(help="Random crop HxW (multiples of 64).")] = None,
-    lr: Annotated[Optional[float], typer.Option(help="Base learning rate.")] = None,
+    epochs: Annotated[Optional[float], typer.Option(help="Run length in epochs, instead of the --steps default.")] = None,
+    steps: Annotated[int, typer.Option(
+        help=f"Run length: the total number of optimiser steps (wins over --epochs). The default, {DEFAULT_STEPS},"
+             " is about an hour on a 2-core CPU at the default width, crop and batch; --epochs or --preset replace it.",
+    )] = DEFAULT_STEPS,  # fmt: skip
+    batch_size: Annotated[int, typer.Option(help=f"Batch size per process (--preset sceneflow: {_SCENEFLOW['batch_size']}).")] = TrainConfig.batch_size,
+    crop: Annotated[str, typer.Option(help="Random crop HxW, multiples of 64 (--preset sceneflow: {}x{}).".format(*_SCENEFLOW["crop"]))] = _CROP,
+    lr: Annotated[float, typer.Option(help="Base learning rate (a finite number > 0).")] = TrainConfig.lr,
     width: Annotated[str, typer.Option(help="lite | full | a multiplier.")] = DEFAULT_WIDTH,
-    precision: Annotated[str, typer.Option(help="auto | fp32 | bf16 | fp16.")] = "auto",
-    device: Annotated[str, typer.Option(help="auto | cpu | cuda.")] = "auto",
+    precision: Precision = "auto",
+    device: Device = "auto",
     workers: Annotated[int, typer.Option(help="Data-loader worker processes.")] = 0,
     seed: Annotated[int, typer.Option(help="Seed of weights, data order and augmentation.")] = 0,
-    preset: Annotated[Optional[str], typer.Option(help="'sceneflow': the paper's schedule (§4.3).")] = None,
+    preset: Annotated[Optional[str], typer.Option(
+        help=f"'sceneflow': the paper's schedule (§4.3): {_SCENEFLOW['epochs']:g} epochs, the first 40 the normal branch alone.",
+    )] = None,  # fmt: skip
     freeze_bn: Annotated[bool, typer.Option(help="Keep BatchNorm statistics fixed.")] = False,
     checkpoint_every: Annotated[int, typer.Option(help="Steps between checkpoints.")] = 100,
-    log_every: Annotated[int, typer.Option(help="Steps between metrics.jsonl rows.", min=1)] = 10,
+    log_every: Annotated[int, typer.Option(help="Steps between metrics.jsonl rows (and progress lines when piped).", min=1)] = 10,
     val_every: Annotated[int, typer.Option(help="Steps between validations (0: epoch ends only).")] = 0,
     out: Annotated[str, typer.Option(help="Folder of runs.")] = "runs",
     name: Annotated[Optional[str], typer.Option(help="Run name (default VARIANT-TIME).")] = None,
-    resume: Annotated[Optional[Path], typer.Option(help="Continue this run folder from its last checkpoint.")] = None,
+    resume: Annotated[Optional[Path], typer.Option(
+        help="Continue this run folder from its last checkpoint, with its own config (only --steps may be given).",
+    )] = None,  # fmt: skip
     init: Annotated[Optional[Path], typer.Option(help="Start from these weights (a ninet checkpoint of the same variant).")] = None,
     milestones: Annotated[Optional[str], typer.Option(help="lr milestones as fractions of the run, e.g. 0.5,0.75,0.9.")] = None,
     max_bad_steps: Annotated[int, typer.Option(help="Stop (exit 3) after this many consecutive non-finite steps.", min=1)] = 10,
@@ -118,22 +104,28 @@ def train_command(
     distributed peer, 2 bad input, 3 diverged. Under torchrun with --name, a restarted job resumes
     its run from the newest intact checkpoint.
     """
+    given = given_options(ctx)
     if resume is not None:
-        config = TrainConfig.load(resume / CONFIG) if (resume / CONFIG).is_file() else None
-        if config is None:
-            raise ConfigError(f"{resume}: not a ninet run folder (no {CONFIG}; start one with ninet train)")
-        if steps is not None:
-            config.steps, config.epochs = steps, None
-        return run_training(config, resume, resume=True)
-    get_config(variant)  # unknown variant → the known names
-    crop_hw = parse_size(crop) if crop else None
+        conflicts = [option for key, option in given.items() if key not in ("resume", "steps")]
+        if conflicts:
+            raise ConfigError(f"--resume {resume}: a resumed run keeps the config it started with; drop"
+                              f" {', '.join(conflicts)} (only --steps, the run's new total length, may be given)")  # fmt: skip
+        return run_training(resume, steps if "steps" in given else None)
+    from ninet.registry import get_config
+
+    model = get_config(variant, width=width)  # unknown variant → the known names
+    explicit = lambda key, value: value if key in given else None  # noqa: E731  (else the preset's, or the config's)
+    crop_hw = parse_crop(crop) if "crop" in given else None
     if init is not None:
+        from ninet.checkpoint import read_metadata
+
         read_metadata(init)  # a missing or foreign file → one line naming it, before anything is created
+    length = steps if "steps" in given or not ("epochs" in given or preset) else None
     config = TrainConfig.with_preset(
-        preset, variant=variant, width=width, data=data, val=val, epochs=epochs, steps=steps, batch_size=batch_size,
-        crop=crop_hw, lr=lr, precision=precision, device=device, workers=workers, seed=seed, freeze_bn=freeze_bn,
-        checkpoint_every=checkpoint_every, log_every=log_every, val_every=val_every, out=out, name=name,
-        init_checkpoint=str(init) if init is not None else None, milestones=parse_milestones(milestones),
+        preset, model=model, data=data, val=val, epochs=epochs, steps=length, batch_size=explicit("batch_size", batch_size),
+        crop=crop_hw, lr=explicit("lr", lr), precision=precision, device=device, workers=workers, seed=seed,
+        freeze_bn=freeze_bn, checkpoint_every=checkpoint_every, log_every=log_every, val_every=val_every, out=out,
+        name=name, init_checkpoint=str(init) if init is not None else None, milestones=parse_milestones(milestones),
         max_bad_steps=max_bad_steps,
     )  # fmt: skip
     return run_training(config)

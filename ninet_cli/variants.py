@@ -5,11 +5,7 @@ from __future__ import annotations
 from typing import Annotated, Optional
 
 import typer
-from rich.table import Table
-
-from ninet.complexity import summarize
 from ninet.config import DEFAULT_WIDTH, WIDTHS
-from ninet.registry import DEFAULT_VARIANT, get_config, list_variants
 from ninet_cli._util import console, print_json
 
 _PROPAGATION = {"none": "–", "local": "LDP", "nonlocal": "NDP"}
@@ -21,6 +17,11 @@ def variants_command(
     json_output: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
 ) -> None:
     """List the paper's Table 1 variants: modules on, parameters, GFLOPs at 576×960."""
+    from rich.table import Table
+
+    from ninet.models.complexity import summarize
+    from ninet.registry import DEFAULT_VARIANT, get_config, list_variants
+
     if name is not None:
         config = get_config(name, width=width)
         if json_output:

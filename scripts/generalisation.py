@@ -2,7 +2,7 @@
 
     python scripts/generalisation.py [--checkpoint CKPT] [--fixtures ../shared/data] [-o docs/generalisation.md]
 
-Every number is ``ninet eval`` (``ninet.evaluate.evaluate``) with ``--method network`` (fp32) and
+Every number is ``ninet eval`` (``ninet.eval.evaluate``) with ``--method network`` (fp32) and
 ``--method sgbm`` on the same pairs, the same ground truth and the same regions. Nothing from these
 fixtures is used for training or model selection.
 """
@@ -34,8 +34,8 @@ def metric(report: dict, key: str) -> float | None:
 
 
 def main() -> None:
-    from ninet.evaluate import evaluate
-    from ninet.inference import default_checkpoint
+    from ninet.eval import evaluate
+    from ninet.predict import default_checkpoint
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--checkpoint", type=Path, default=None)

@@ -3,7 +3,7 @@ import json
 import pytest
 
 from ninet.bench import measure_peak_gflops, run_bench
-from ninet.complexity import forward_gflops
+from ninet.models.complexity import forward_gflops
 from ninet.registry import get_config
 from ninet_cli.main import main
 
@@ -51,10 +51,22 @@ def test_cli_json_has_the_documented_keys(capsys):
     (["--repeats", "0"], "--repeats"),
     (["--variant", "nope"], "nope"),
     (["--device", "cuda"], "CUDA"),
+    (["--device", "tpu"], "'tpu' is not auto, cpu, cuda"),
+    (["--precision", "fp8"], "'fp8' is not one of"),
+    (["--threads", "0"], "--threads 0: must be at least 1"),
+    (["--size", "20000x20000"], "20000×20000: the pair needs ≈"),
 ])  # fmt: skip
 def test_bad_arguments_exit_2_with_one_line(args, message, capsys):
     if message == "CUDA" and __import__("torch").cuda.is_available():
         pytest.skip("a GPU is present")
-    assert main(["bench", "--repeats", "1", "--warmup", "0", "--size", "64x64", *args]) == 2
+    assert main(["bench", "--repeats", "1", "--warmup", "0", "--size", "64x64", "--variant", "baseline", *args]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1
+
+
+def test_the_library_refuses_what_the_cli_refuses():
+    from ninet.errors import ConfigError
+
+    for kwargs, match in (({"precision": "fp8"}, "--precision fp8"), ({"device": "tpu"}, "--device tpu"), ({"threads": 0}, "--threads 0")):
+        with pytest.raises(ConfigError, match=match):
+            run_bench("baseline", "lite", (64, 64), repeats=1, warmup=0, **{"precision": "fp32", "device": "cpu", **kwargs})

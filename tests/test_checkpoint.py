@@ -6,7 +6,7 @@ import torch
 import ninet
 from ninet.checkpoint import load_weights, read_tensors
 from ninet.errors import CheckpointError
-from ninet.training_state import load_training_state, save_training_state
+from ninet.train.state import load_training_state, save_training_state
 
 
 @pytest.fixture

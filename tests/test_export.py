@@ -17,14 +17,14 @@ import torch
 
 import ninet
 from ninet import io
-from ninet.inference import Predictor
+from ninet.predict import NetworkPredictor
 from ninet_cli.main import main
 
 ort = pytest.importorskip("onnxruntime")
 onnx = pytest.importorskip("onnx")
 
-from ninet.export import _export_patches, _padded_dynamic_filter, _sliced_correlation, _SliceSqueezedVolume
-from ninet.onnx_runtime import OnnxPredictor
+from ninet.export import _sigmoid_symbolic, export_ready
+from ninet.predict.onnx import OnnxPredictor
 
 FT3D = "flyingthings3d/frames_cleanpass/TEST/A/0000/{}/0006.png"
 KITTI = "kitti2015/training/image_{}/000000_10.png"
@@ -43,7 +43,7 @@ def exported(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def predictors(exported):
-    return OnnxPredictor(exported[0], threads=2), Predictor(None, device="cpu", precision="fp32")
+    return OnnxPredictor(exported[0], threads=2), NetworkPredictor.from_checkpoint(None, device="cpu", precision="fp32")
 
 
 def _crop(fixtures, pattern, views, y, x, h, w):
@@ -129,6 +129,11 @@ def test_bad_inputs_are_one_line_naming_the_file(tmp_path, exported, capsys):
         (["infer", *pair, "--onnx", str(exported[0]), "--variant", "baseline"], "holds variant 'arl-ndp'"),
         (["export", ckpt, "-o", str(tmp_path / "m.onnx")], "missing.safetensors: no such file"),
         (["export", "-o", str(tmp_path / "m.onnx"), "--opset", "13"], "opset 13 is not supported"),
+        (["export", "-o", str(tmp_path), "--no-check"], f"{tmp_path}: is a folder"),  # refused before the 10 s export
+        (["export", "-o", str(tmp_path / "l.png" / "m.onnx"), "--no-check"], "l.png is a file"),
+        (["export", "-o", str(tmp_path / "m.onnx"), "--tolerance", "0"], "--tolerance 0"),
+        (["infer", *pair, "--onnx", str(exported[0]), "--tile", "256x256"], "tiling is for the network backend"),
+        (["infer", *pair, "--onnx", str(exported[0]), "--max-disp", "-5"], "--max-disp -5"),
     ]
     for args, fragment in cases:
         code = main(args)
@@ -137,31 +142,19 @@ def test_bad_inputs_are_one_line_naming_the_file(tmp_path, exported, capsys):
     assert not (tmp_path / "m.onnx").exists() and not (tmp_path / "out").exists()
 
 
-def test_export_rewrites_equal_the_originals():
-    """The three functions the export substitutes compute what ninet/models computes."""
-    from ninet.models.correlation import correlation_1d
-    from ninet.models.dynamic_filter import dynamic_filter
-    from ninet.models.squeezed_volume import SqueezedVolume
+def test_export_ready_is_a_copy_on_the_export_paths():
+    """The exported copy's modules take their ONNX-traceable paths; the caller's model is untouched."""
+    from ninet.models.ninet import EXPORTABLE
 
-    left, right = torch.randn(2, 8, 5, 13), torch.randn(2, 8, 5, 13)
-    torch.testing.assert_close(
-        _sliced_correlation(left, right, 6), correlation_1d(left, right, 6), rtol=1e-5, atol=1e-6
-    )
-    x, affinity = torch.randn(2, 4, 6, 9), torch.softmax(torch.randn(2, 9, 6, 9), 1)
-    torch.testing.assert_close(
-        _padded_dynamic_filter(x, affinity, 3), dynamic_filter(x, affinity, 3), rtol=1e-5, atol=1e-6
-    )
-    volume = SqueezedVolume(16, 4, 0.25).eval()
-    with torch.no_grad():
-        torch.testing.assert_close(_SliceSqueezedVolume(volume)(left.repeat(1, 2, 1, 1), right.repeat(1, 2, 1, 1)),
-                                   volume(left.repeat(1, 2, 1, 1), right.repeat(1, 2, 1, 1)), rtol=1e-5, atol=1e-6)  # fmt: skip
-    with _export_patches(17):
-        pass  # registering and unregistering the symbolics twice in a process works
-    with _export_patches(17):
+    model = ninet.create_model("arl-ndp", width=0.125, squeezed_volume=True).eval()
+    copy = export_ready(model).model
+    assert {type(m) for m in copy.modules() if isinstance(m, EXPORTABLE)} == set(EXPORTABLE)
+    assert all(m.export for m in copy.modules() if isinstance(m, EXPORTABLE))
+    assert not any(m.export for m in model.modules() if isinstance(m, EXPORTABLE))
+    with _sigmoid_symbolic(17):
+        pass  # registering and unregistering the symbolic twice in a process works
+    with _sigmoid_symbolic(17):
         pass
-    from ninet.models import correlation
-
-    assert correlation.correlation_1d is correlation_1d  # restored on exit
 
 
 def test_variant_without_normals_or_confidence_and_squeezed_volume(tmp_path):

@@ -13,11 +13,8 @@ from ninet.geometry import (
     depth_from_disparity,
     points_from_depth,
     points_from_disparity,
+    resolve_intrinsics,
 )
-from ninet.io.calib import read_calib
-
-KITTI_OBJECT = "kitti_calib/object/training/calib/000000.txt"
-
 
 def test_doctests():
     assert doctest.testmod(ninet.geometry).failed == 0
@@ -52,41 +49,33 @@ class TestIntrinsics:
         with pytest.raises(ConfigError, match=words.replace("(", r"\(").replace(")", r"\)")):
             Intrinsics.from_values(**values)
 
-    def test_from_kitti_calib(self, fixtures):
-        intr = Intrinsics.from_calib(read_calib(fixtures / KITTI_OBJECT))
-        # P2: 707.0493 0 604.0814 45.75831 / 0 707.0493 180.5066 …; P3[0, 3] = −334.1081
-        assert intr.fx == intr.fy == pytest.approx(707.0493)
-        assert (intr.cx, intr.cy) == pytest.approx((604.0814, 180.5066))
-        assert intr.baseline == pytest.approx((45.75831 + 334.1081) / 707.0493)  # metres, ≈ 0.537
-        assert 0.5 < intr.baseline < 0.6 and intr.doffs == 0.0
+    def test_size(self):
+        assert Intrinsics.from_values(1, 1, 0, 0, 1, size=(375, 1242)).size == (375, 1242)
+        for size in ((375,), (0, 5), (2.5, 3)):
+            with pytest.raises(ConfigError, match="size must be"):
+                Intrinsics.from_values(1, 1, 0, 0, 1, size=size)
 
-    @pytest.mark.parametrize(
-        "scene, values",
-        [
-            ("delivery_area_1l", (541.764, 553.869, 232.396, 0.0599101)),
-            ("playground_1l", (542.019, 541.836, 255.198, 0.0595549)),
-        ],
-    )
-    def test_from_eth3d_calib(self, fixtures, scene, values):
-        intr = Intrinsics.from_calib(read_calib(fixtures / "eth3d_calib/two_view_training" / scene / "calib.txt"))
-        focal, cx, cy, baseline_m = values
-        assert (intr.fx, intr.fy, intr.cx, intr.cy) == pytest.approx((focal, focal, cx, cy))
-        assert intr.baseline == pytest.approx(baseline_m)  # calib.txt: millimetres → metres
-        assert intr.doffs == 0.0
 
-    def test_from_middlebury_keeps_doffs(self, tmp_path):
-        path = tmp_path / "calib.txt"
-        path.write_text(
-            "cam0=[3997.684 0 1176.728; 0 3990.5 1011.728; 0 0 1]\ncam1=[3997.684 0 1307.839; 0 3997.684 1011.728; 0 0 1]\n"
-            "doffs=131.111\nbaseline=193.001\nwidth=2964\nheight=1988\nndisp=280\n"
-        )
-        intr = Intrinsics.from_calib(read_calib(path))
-        assert (intr.fx, intr.fy, intr.cx, intr.cy) == (3997.684, 3990.5, 1176.728, 1011.728)
-        assert intr.baseline == pytest.approx(0.193001) and intr.doffs == 131.111
+class TestResolve:
+    def test_explicit_values(self):
+        intr = resolve_intrinsics(None, fx=100, cx=3, cy=2, baseline=0.1)
+        assert intr == Intrinsics(fx=100.0, fy=100.0, cx=3.0, cy=2.0, baseline=0.1)  # fy defaults to fx, doffs to 0
+        assert resolve_intrinsics(None, fx=100, fy=90, cx=3, cy=2, baseline=0.1, doffs=4).fy == 90.0
 
-    def test_from_calib_rejects_other_types(self):
-        with pytest.raises(ConfigError, match="MiddleburyCalib or KittiCalib"):
-            Intrinsics.from_calib({"fx": 1})
+    def test_a_calibration_and_values_are_not_mixed(self):
+        calib = Intrinsics(fx=700, fy=690, cx=600, cy=180, baseline=0.54, doffs=2.0, size=(375, 1242))
+        assert resolve_intrinsics(calib) == calib
+        mixed = r"^calib.txt: give the camera either .* not both \(got --calib and --cx --baseline\)$"
+        with pytest.raises(ConfigError, match=mixed):
+            resolve_intrinsics(calib, cx=601.5, baseline=0.5, calib_name="calib.txt")
+        with pytest.raises(ConfigError, match="got --calib and --doffs"):
+            resolve_intrinsics(calib, doffs=0.0)  # 0 is a value too
+
+    def test_missing_and_bad_values(self):
+        with pytest.raises(ConfigError, match="missing --cy --baseline"):
+            resolve_intrinsics(None, fx=100, cx=3)
+        with pytest.raises(ConfigError, match="fx must be > 0"):
+            resolve_intrinsics(None, fx=-1, cx=3, cy=2, baseline=0.1)
 
 
 class TestDepth:
@@ -199,3 +188,44 @@ def test_normals_shape_errors():
         camera_normals_from_disparity_normals(np.zeros((4, 5, 2)), np.ones((4, 5)), intr)
     with pytest.raises(ShapeError, match="to match disparity"):
         camera_normals_from_disparity_normals(np.zeros((4, 5, 3)), np.ones((4, 6)), intr)
+
+
+# ------------------------------------------------------------------ normals of another kernel gain (issue 16)
+
+
+def test_rescale_normals_by_hand():
+    # gain 32 → 1: (−0.6, 0, 0.8) is ∂d/∂x = 0.6/0.8/32 = 0.0234375 → (−0.0234375, 0, 1)/‖·‖
+    got = ninet.geometry.rescale_normals(np.array([-0.6, 0.0, 0.8]), 32.0, 1.0)
+    np.testing.assert_allclose(got, np.array([-0.0234375, 0.0, 1.0]) / math.hypot(0.0234375, 1.0), rtol=1e-12)
+    back = ninet.geometry.rescale_normals(got, 1.0, 32.0)
+    np.testing.assert_allclose(back, [-0.6, 0.0, 0.8], rtol=1e-12, atol=1e-15)
+    import torch
+
+    t = torch.tensor([[-0.6, 0.0, 0.8]], dtype=torch.float64).T.reshape(1, 3, 1, 1)
+    np.testing.assert_allclose(ninet.geometry.rescale_normals(t, 32.0, 1.0, axis=1).flatten().numpy(), got, rtol=1e-12)
+    same = np.zeros((2, 3))
+    assert ninet.geometry.rescale_normals(same, 4.0, 4.0) is same
+    np.testing.assert_array_equal(ninet.geometry.rescale_normals(same, 1.0, 32.0), same)  # a zero vector stays zero
+    with pytest.raises(ConfigError, match="gain_to"):
+        ninet.geometry.rescale_normals(same, 1.0, 0.0)
+    with pytest.raises(ShapeError):
+        ninet.geometry.rescale_normals(np.zeros((2, 4)), 1.0, 32.0)
+
+
+def test_camera_normal_of_a_plane_is_the_same_from_either_kernel():
+    """d = a·x + b·y + c: by hand, D − a(x − cx) − b(y − cy) = c + doffs + a·cx + b·cy at every pixel, so the
+    camera normal is −normalise(fx·a, fy·b, c + doffs + a·cx + b·cy) = −normalise(100, −47.5, 32.5)."""
+    a, b, c = 0.25, -0.125, 20.0
+    intr = Intrinsics.from_values(fx=400.0, fy=380.0, cx=80.0, cy=60.0, baseline=0.2)
+    ys, xs = np.mgrid[0:120, 0:160].astype(np.float64)
+    d = a * xs + b * ys + c
+    hand = -np.array([100.0, -47.5, 32.5]) / np.linalg.norm([100.0, -47.5, 32.5])
+    for normalised, gain in ((True, 1.0), (False, 32.0)):
+        nd, ok = normals_from_disparity_np(d.astype(np.float32), normalised=normalised)  # the target of that kernel
+        n_cam = camera_normals_from_disparity_normals(nd, d, intr, gain=gain)
+        np.testing.assert_allclose(n_cam[ok], np.broadcast_to(hand, n_cam[ok].shape), atol=2e-6)
+    # the wrong gain is visibly wrong
+    nd, ok = normals_from_disparity_np(d.astype(np.float32), normalised=False)
+    assert _angles_deg(camera_normals_from_disparity_normals(nd, d, intr)[ok], hand).min() > 2
+    with pytest.raises(ConfigError, match="gain"):
+        camera_normals_from_disparity_normals(nd, d, intr, gain=-1.0)

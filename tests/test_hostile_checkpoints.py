@@ -200,8 +200,7 @@ def _run_folder(folder: Path, evil: Path) -> Path:
 
     run = folder / "run"
     TrainConfig(
-        variant="baseline",
-        width=0.125,
+        model=ninet.get_config("baseline", width=0.125),
         data="synth:2@64x128",
         crop=(64, 128),
         batch_size=1,

@@ -114,11 +114,11 @@ def test_estimated_normals_face_the_camera():
 def test_size_mismatch_names_the_files():
     disparity = np.ones((540, 960))
     names = {"disparity": "disp.npy", "image": "left.png", "confidence": "conf.npy"}
-    with pytest.raises(DataError, match="^disp.npy: 540×960 but the image left.png is 375×1242"):
+    with pytest.raises(DataError, match="^disp.npy: 960×540 but the image left.png is 1242×375"):
         build_point_cloud(disparity, HAND, image=np.zeros((375, 1242, 3), np.uint8), sources=names)
-    with pytest.raises(DataError, match="^disp.npy: 540×960 but the confidence conf.npy is 540×961"):
+    with pytest.raises(DataError, match="^disp.npy: 960×540 but the confidence conf.npy is 961×540"):
         build_point_cloud(disparity, HAND, confidence=np.ones((540, 961)), sources=names)
-    with pytest.raises(DataError, match=r"^disparity: 540×960 but the normals is 10×10"):
+    with pytest.raises(DataError, match=r"^disparity: 960×540 but the normals is 10×10"):
         build_point_cloud(disparity, HAND, normals=np.ones((10, 10, 3)))
     with pytest.raises(DataError, match=r"^disp.npy: expected a \(H, W\) disparity map"):
         build_point_cloud(np.ones((4, 5, 3)), HAND, sources=names)
@@ -126,6 +126,26 @@ def test_size_mismatch_names_the_files():
         build_point_cloud(np.array([["a"]]), HAND)
     with pytest.raises(ConfigError, match="min_confidence needs a confidence map"):
         build_point_cloud(disparity, HAND, min_confidence=0.5)
+    eth3d = Intrinsics.from_values(540, 540, 470, 245, 0.06, size=(489, 942))  # a calib.txt's width, height
+    with pytest.raises(DataError, match=r"^disp.npy: 960×540 but calib.txt is for 942×489 images \(W×H\)"):
+        build_point_cloud(disparity, eth3d, sources={**names, "calib": "calib.txt"})
+    assert len(build_point_cloud(np.full((489, 942), 20.0), eth3d, outliers=False, estimate_normals=False)) == 489 * 942
+
+
+def test_principal_point_must_lie_on_the_image():
+    names = {"disparity": "disp.npy", "calib": "calib.txt"}
+    kitti = Intrinsics.from_values(707.0, 707.0, 604.08, 180.51, 0.54)  # for 1242×375 images
+    outside = r"^calib.txt: principal point \(604.08, 180.51\) px lies outside the 311×94 \(W×H\) disparity disp.npy"
+    with pytest.raises(DataError, match=outside):
+        build_point_cloud(np.full((94, 311), 10.0), kitti, sources=names)  # quarter resolution
+    cloud = build_point_cloud(np.full((375, 1242), 10.0), kitti, outliers=False, estimate_normals=False)
+    assert len(cloud) == 375 * 1242
+    # the image spans [−0.5, W − 0.5] × [−0.5, H − 0.5] (pixel centres at integers): its edges are inside
+    for cx, cy in ((-0.5, -0.5), (1.5, 1.5)):
+        build_point_cloud(np.full((2, 2), 10.0), Intrinsics.from_values(100, 100, cx, cy, 0.1), estimate_normals=False)
+    for cx, cy in ((-0.51, 0.5), (0.5, 1.51)):
+        with pytest.raises(DataError, match="lies outside the 2×2"):
+            build_point_cloud(np.full((2, 2), 10.0), Intrinsics.from_values(100, 100, cx, cy, 0.1))
 
 
 def test_summary():
@@ -172,3 +192,14 @@ def test_write_errors_keep_the_old_file(tmp_path):
     with pytest.raises(DataError, match=r"cloud.xyz: unsupported point-cloud extension '.xyz'; supported: .ply, .pcd"):
         write_point_cloud(tmp_path / "cloud.xyz", empty)
     assert old.read_text() == "precious" and sorted(os.listdir(tmp_path)) == ["cloud.ply"]
+
+
+def test_normals_of_the_authors_kernel_convert_with_their_gain():
+    intr = Intrinsics.from_values(200, 210, 40, 30, 0.1)
+    disparity = _plane()
+    n1, _ = normals_from_disparity_np(disparity.astype(np.float32))
+    n32, _ = normals_from_disparity_np(disparity.astype(np.float32), normalised=False)
+    kw = dict(edge_filter=False, outliers=False)
+    expected = build_point_cloud(disparity, intr, normals=n1, **kw).normals
+    got = build_point_cloud(disparity, intr, normals=n32, normal_gain=32.0, **kw).normals
+    np.testing.assert_allclose(got, expected, atol=1e-6)

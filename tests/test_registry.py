@@ -1,9 +1,11 @@
+import tomllib
+
 import pytest
 
 import ninet
 from ninet.config import NINetConfig
 from ninet.errors import ConfigError, UnknownVariantError
-from ninet.registry import parse_variant
+from ninet.registry import parse_variant, read_variant
 from tests.conftest import ROOT, VARIANTS
 
 
@@ -53,14 +55,32 @@ def test_config_dict_round_trip():
 @pytest.mark.parametrize(
     "text, problem",
     [
-        ("name = 'x'\nmax_disp = 192\n", "missing \\[modules\\]"),
-        ("name = 'x'\nmax_disp = 192\n[modules]\nnormal_branch = true\n", "missing attention"),
-        ("name = 'x'\n[modules]\nnormal_branch=true\nattention=true\ndynamic_filtering=true\npropagation='none'\n", "max_disp"),
-        ("name = = 'x'", "not valid TOML"),
-        ("name='x'\nmax_disp=192\nfoo=1\n[modules]\nnormal_branch=true\nattention=true\ndynamic_filtering=true\npropagation='none'\n", "unknown option"),
+        ("max_disp = 192\n", "missing \\[modules\\]"),
+        ("max_disp = 192\n[modules]\nnormal_branch = true\n", "missing attention"),
+        ("[modules]\nnormal_branch=true\nattention=true\ndynamic_filtering=true\npropagation='none'\n", "max_disp"),
+        ("max_disp = = 192", "not valid TOML"),
+        ("max_disp=192\nfoo=1\n[modules]\nnormal_branch=true\nattention=true\ndynamic_filtering=true\npropagation='none'\n", "unknown option"),
+        ("name='x'\nmax_disp=192\n[modules]\nnormal_branch=true\nattention=true\ndynamic_filtering=true\npropagation='none'\n", "named by its file name \\('x'\\)"),
+        ("table1_row=0\nmax_disp=192\n[modules]\nnormal_branch=true\nattention=true\ndynamic_filtering=true\npropagation='none'\n", "table1_row"),
     ],
 )
 def test_bad_variant_files_name_the_file(text, problem):
     with pytest.raises(ConfigError, match=problem) as info:
         parse_variant(text, "variants/x.toml")
     assert str(info.value).startswith("variants/x.toml")
+
+
+def test_a_variant_is_named_by_its_file_name(tmp_path):
+    path = tmp_path / "my-variant.toml"
+    path.write_text("max_disp = 96\n[modules]\nnormal_branch = false\nattention = false\ndynamic_filtering = false\n"
+                    "propagation = 'none'\n")  # fmt: skip
+    config = read_variant(path)
+    assert config.name == "my-variant" and config.max_disp == 96 and not config.normal_branch
+    for name in VARIANTS:  # the bundled records: no name field, the file name is the name
+        text = (ROOT / "variants" / f"{name}.toml").read_text()
+        assert "name" not in tomllib.loads(text) and ninet.get_config(name).name == name
+
+
+def test_the_listing_follows_table1_rows():
+    rows = [tomllib.loads((ROOT / "variants" / f"{name}.toml").read_text())["table1_row"] for name in VARIANTS]
+    assert rows == list(range(1, len(VARIANTS) + 1))

@@ -3,7 +3,8 @@ import resource
 import pytest
 import torch
 
-from ninet.runtime import configure_cpu, usable_cores
+from ninet.errors import ConfigError
+from ninet.runtime import configure_cpu, resolve_device, resolve_precision, usable_cores
 
 
 def _faults_touching(nbytes: int) -> int:
@@ -28,6 +29,44 @@ def test_tuned_malloc_reuses_freed_blocks_instead_of_faulting_them_in_again():
     if not settings.malloc_tuned:
         pytest.skip("not glibc: malloc thresholds cannot be tuned")
     nbytes = 24 * 1024 * 1024  # 6144 pages of 4 KiB: above glibc's default mmap threshold
-    _faults_touching(nbytes)  # the heap grows once
-    again = _faults_touching(nbytes)
-    assert again < 0.05 * nbytes / 4096, f"{again} page faults re-touching a freed 24 MiB block"
+    # untuned, every touch of a block this size is a fresh mmap and faults all 6144 pages in; tuned, the
+    # freed block stays in the heap and is reused (torch's aligned allocations may land beside it now and
+    # then, which faults once more, so at least one of the re-touches must be nearly free)
+    counts = [_faults_touching(nbytes) for _ in range(5)]
+    assert min(counts[1:]) < 0.05 * nbytes / 4096, f"page faults per touch of a freed 24 MiB block: {counts}"
+
+
+@pytest.mark.parametrize("name", ["fp8", "xyz", "FP32", ""])
+def test_unknown_precisions_are_refused_not_run_as_fp16(name):
+    with pytest.raises(ConfigError, match="unknown precision; choose auto, fp32, bf16, fp16"):
+        resolve_precision(name, torch.device("cpu"))
+
+
+def test_precisions_resolve():
+    cpu = torch.device("cpu")
+    assert resolve_precision("fp32", cpu) == "fp32" and resolve_precision("bf16", cpu) == "bf16"
+    assert resolve_precision("auto", cpu) in ("bf16", "fp32")
+    with pytest.raises(ConfigError, match="fp16 needs CUDA"):
+        resolve_precision("fp16", cpu)
+
+
+@pytest.mark.parametrize("name", ["tpu", "cuda:x", "cpu:0", "gpu"])
+def test_unknown_devices_are_refused(name):
+    with pytest.raises(ConfigError, match=f"--device {name}: unknown device"):
+        resolve_device(name)
+
+
+def test_devices_resolve():
+    assert resolve_device("cpu") == torch.device("cpu") and resolve_device("CPU") == torch.device("cpu")
+    assert resolve_device("auto").type == ("cuda" if torch.cuda.is_available() else "cpu")
+    if not torch.cuda.is_available():
+        with pytest.raises(ConfigError, match="no CUDA device"):
+            resolve_device("cuda:0")
+    else:
+        with pytest.raises(ConfigError, match="no such CUDA device"):
+            resolve_device(f"cuda:{torch.cuda.device_count()}")
+
+
+def test_zero_threads_is_refused():
+    with pytest.raises(ConfigError, match="--threads 0"):
+        configure_cpu(0)

@@ -22,8 +22,14 @@ class PairRecord:
 
     ``disparity_format``: ``"auto"`` (by extension, :func:`ninet.io.read_disparity`), ``"kitti"``,
     ``"pfm"``, ``"npy"`` or ``"scaled"`` (8-bit value / ``disparity_scale``, Middlebury 2001/2003).
+    ``right_disparity``: the right view's ground truth, same format (for the left-right occlusion check);
+    None: ``…/right/NAME`` beside a ``…/left/NAME`` ground truth where that exists (Scene Flow, folders).
     ``occlusion_format``: ``"occluded"`` (nonzero = occluded), ``"mask_nocc"`` (Middlebury 2014
-    ``mask0nocc``: 255 visible, 128 occluded, 0 unknown). ``masks``: extra masks, white (255) = in.
+    ``mask0nocc``: 255 visible, 128 occluded, 0 unknown), ``"nocc_white"`` (ETH3D ``mask0nocc``: 255
+    visible, anything else occluded), ``"kitti_noc"`` (KITTI ``disp_noc``: occluded = ground truth in
+    ``disparity`` but not in this file). ``masks``: extra masks, white (255) = in.
+    No ground truth (unlabelled pairs, KITTI test frames): ``disparity`` None; the sample's ``valid`` is
+    all False (:attr:`ninet.data.sample.StereoSample.has_disparity` False).
     """
 
     left: Path
@@ -33,6 +39,7 @@ class PairRecord:
     disparity: Path | None = None
     disparity_format: str = "auto"
     disparity_scale: float = 1.0
+    right_disparity: Path | None = None
     occlusion: Path | None = None
     occlusion_format: str = "occluded"
     normals: Path | None = None
@@ -41,17 +48,40 @@ class PairRecord:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def read_gt_disparity(record: PairRecord) -> tuple[np.ndarray, np.ndarray]:
-    """Ground-truth disparity (H, W) float32 px and valid (H, W) bool of a record."""
+def read_gt_disparity(record: PairRecord, path: Path | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Ground-truth disparity (H, W) float32 px and valid (H, W) bool of a record (or of ``path``, another
+    file in the record's format: its right view's ground truth)."""
     from ninet import io
 
-    path = record.disparity
+    path = record.disparity if path is None else path
     if record.disparity_format == "scaled":
         return io.read_scaled_disparity(path, record.disparity_scale)
     if record.disparity_format == "kitti":
         return io.read_kitti_disparity(path)
     disparity, valid = io.read_disparity(path)
     return disparity, valid & np.isfinite(disparity) & (disparity > 0)
+
+
+def right_view_disparity(record: PairRecord) -> Path | None:
+    """The right view's ground truth of a record, if it exists (see :class:`PairRecord`)."""
+    if record.right_disparity is not None:
+        return record.right_disparity if record.right_disparity.exists() else None
+    path = record.disparity
+    if path is None or record.disparity_format in ("scaled", "kitti") or path.parent.name != "left":
+        return None
+    right = path.parent.parent / "right" / path.name
+    return right if right.exists() else None
+
+
+def select_split(records: list[PairRecord], split: str, splits: tuple[str, ...], where: str) -> list[PairRecord]:
+    """The records of ``split`` ("all": every record) of a layout whose splits are ``splits``.
+
+    Raises:
+        DataError: ``split`` is not one of ``splits`` (``where`` starts the message: the root and the layout).
+    """
+    if split not in splits:
+        raise DataError(f"{where} has split(s) {', '.join(splits)}, not '{split}'")
+    return list(records) if split == "all" else [r for r in records if r.split == split]
 
 
 def read_mask(path: Path, fmt: str = "occluded") -> tuple[np.ndarray, np.ndarray]:
@@ -63,6 +93,8 @@ def read_mask(path: Path, fmt: str = "occluded") -> tuple[np.ndarray, np.ndarray
         return grey == 128, grey > 0
     if fmt == "white":
         return grey == 255, np.ones_like(grey, dtype=bool)
+    if fmt == "nocc_white":
+        return grey != 255, np.ones_like(grey, dtype=bool)
     return grey > 0, np.ones_like(grey, dtype=bool)
 
 
@@ -75,6 +107,8 @@ class PairDataset(Dataset):
         transform: an augmentation applied to the arrays, with a per-(seed, epoch, index) RNG.
         seed: base seed of the augmentation RNG.
         problems: what the scan found wrong (files named), for ``ninet data check``.
+        derive_occlusion: where a pair has no occlusion mask of its own, derive one by a left-right check
+            of the ground truth (:mod:`ninet.data.occlusion`; ``ninet eval`` sets it, training has no use for it).
     """
 
     def __init__(
@@ -84,6 +118,7 @@ class PairDataset(Dataset):
         transform: Transform | None = None,
         seed: int = 0,
         problems: list[str] | None = None,
+        derive_occlusion: bool = False,
     ):
         self.records = records
         self.name = name
@@ -91,6 +126,7 @@ class PairDataset(Dataset):
         self.seed = seed
         self.epoch = 0
         self.problems = list(problems or [])
+        self.derive_occlusion = derive_occlusion
 
     def __len__(self) -> int:
         return len(self.records)
@@ -130,8 +166,13 @@ class PairDataset(Dataset):
             arrays.update(read_pseudo_normals(record.pseudo_normals, (h, w)))
         elif "disparity" in arrays:
             arrays["normals"], arrays["normal_valid"] = normals_from_disparity_np(arrays["disparity"], arrays["valid"])
-        if record.occlusion is not None:
+        if record.occlusion is not None and record.occlusion_format == "kitti_noc":
+            if "valid" in arrays:
+                arrays["occlusion"], arrays["occlusion_source"] = self._kitti_occlusion(record, arrays["valid"]), "kitti-noc"
+        elif record.occlusion is not None:
             occlusion, known = read_mask(record.occlusion, record.occlusion_format)
+            if occlusion.shape != (h, w):
+                raise DataError(f"{record.occlusion}: mask is {occlusion.shape[1]}×{occlusion.shape[0]}, images are {w}×{h}")
             arrays["occlusion"] = occlusion
             if "valid" in arrays and record.occlusion_format == "mask_nocc":
                 arrays["valid"] = arrays["valid"] & known
@@ -141,7 +182,32 @@ class PairDataset(Dataset):
         masks = arrays.get("masks", {})
         if "occlusion" not in arrays and "nonocc" in masks and "all" in masks:  # Middlebury v2 masks
             arrays["occlusion"] = masks["all"] & ~masks["nonocc"]
+        if "occlusion" not in arrays and "disparity" in arrays and self.derive_occlusion:
+            derived = self._derived_occlusion(record, arrays["disparity"], arrays["valid"])
+            if derived is not None:
+                arrays["occlusion"], arrays["occlusion_source"] = derived
         return arrays
+
+    @staticmethod
+    def _kitti_occlusion(record: PairRecord, valid: np.ndarray) -> np.ndarray:
+        from ninet import io
+        from ninet.data.occlusion import kitti_occlusion
+
+        _, noc_valid = io.read_kitti_disparity(record.occlusion)
+        if noc_valid.shape != valid.shape:
+            raise DataError(f"{record.occlusion}: size {noc_valid.shape[1]}×{noc_valid.shape[0]} differs from {record.disparity}")
+        return kitti_occlusion(valid, noc_valid)
+
+    @staticmethod
+    def _derived_occlusion(record: PairRecord, disparity: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, str] | None:
+        """A left-right check of the ground truth (:func:`ninet.data.occlusion.derived_occlusion`)."""
+        from ninet.data.occlusion import derived_occlusion
+
+        path = right_view_disparity(record)
+        right = read_gt_disparity(record, path) if path is not None else None
+        if right is not None and right[0].shape != disparity.shape:
+            right = None  # a right ground truth of another size is not this pair's
+        return derived_occlusion(disparity, valid, right)
 
     def meta(self, index: int) -> dict[str, Any]:
         record = self.records[index]

@@ -25,6 +25,11 @@ def image_size(path: Path) -> tuple[int, int]:
     return image.shape[1], image.shape[0]
 
 
+def _coverage(with_disparity: int, pairs: int) -> str:
+    """How much of a set has ground truth: "every pair", "some pairs" or "no ground truth" (unlabelled)."""
+    return "no ground truth" if with_disparity == 0 else "every pair" if with_disparity == pairs else "some pairs"
+
+
 def _check_pairs(dataset: PairDataset, max_samples: int, progress: Callable[[], None] | None) -> dict[str, Any]:
     sizes: dict[str, int] = {}
     problems = list(dataset.problems)
@@ -58,6 +63,7 @@ def _check_pairs(dataset: PairDataset, max_samples: int, progress: Callable[[], 
         "pairs": len(dataset.records),
         "splits": dataset.splits(),
         "with_disparity": with_disparity,
+        "ground_truth": _coverage(with_disparity, len(dataset.records)),
         "sizes": sizes,
         "disparity": {
             "sampled": len(densities),
@@ -77,6 +83,7 @@ def _check_synthetic(dataset, max_samples: int) -> dict[str, Any]:
         "pairs": len(dataset),
         "splits": dataset.splits(),
         "with_disparity": len(dataset),
+        "ground_truth": _coverage(len(dataset), len(dataset)),
         "sizes": {f"{w}x{h}": len(dataset)},
         "disparity": {
             "sampled": n,
@@ -99,9 +106,11 @@ def check_dataset(spec: str, split: str = "all", max_samples: int = 100, progres
 
     Returns:
         ``{"spec", "pairs", "with_disparity", "problems", "datasets": [{"name", "pairs", "splits",
-        "with_disparity", "sizes", "disparity": {"min", "max", "density", "sampled"}, "problems"}]}``.
+        "with_disparity", "ground_truth", "sizes", "disparity": {"min", "max", "density", "sampled"},
+        "problems"}]}``; ``ground_truth`` is "every pair", "some pairs" or "no ground truth"; the
+        disparity range and density are None without ground truth.
     """
-    from ninet.data.synth_dataset import SyntheticDataset
+    from ninet.data.synth.dataset import SyntheticDataset
 
     dataset = open_dataset(spec, split=split)
     parts = dataset.datasets if isinstance(dataset, StereoConcat) else [dataset]

@@ -2,7 +2,8 @@
 
 ``ROOT`` (or ``ROOT/training``) holds, for 2015, ``image_2``, ``image_3``, ``disp_occ_0``,
 ``disp_noc_0`` (and ``obj_map``); for 2012, ``colored_0``, ``colored_1``, ``disp_occ``, ``disp_noc``.
-Frames are ``NNNNNN_10.png``. ``ROOT/testing`` (no ground truth) is the ``test`` split.
+Frames are ``NNNNNN_10.png``. ``ROOT/testing`` (no ground truth) is the ``test`` split. Samples with
+a ``disp_noc`` file carry its occlusion (source ``kitti-noc``, :mod:`ninet.data.occlusion`).
 """
 
 from __future__ import annotations
@@ -60,6 +61,8 @@ def scan_kitti(root: Path, year: str, gt: str = "occ", normals_dir: Path | None 
                 continue
             disparity = base / layout[gt] / left.name
             has_gt = disparity.exists()
+            # occluded = ground truth in disp_occ but not in disp_noc (with @noc: none, the file is the same)
+            noc = base / layout["noc"] / left.name
             if split == "training" and not has_gt:
                 problems.append(f"{disparity}: no '{layout[gt]}' ground truth for {left.name}")
             obj_map = base / layout["obj_map"] / left.name if layout["obj_map"] else None
@@ -72,6 +75,8 @@ def scan_kitti(root: Path, year: str, gt: str = "occ", normals_dir: Path | None 
                     name=f"{year}/{left.stem}",
                     disparity=disparity if has_gt else None,
                     disparity_format="kitti",
+                    occlusion=noc if has_gt and noc.exists() else None,
+                    occlusion_format="kitti_noc",
                     pseudo_normals=pseudo_dir / f"{left.stem}.npz",
                     masks=masks,
                     extra={"year": year, "gt": gt},

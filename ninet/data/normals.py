@@ -2,10 +2,15 @@
 
 On a rectified pair a 3-D plane is a disparity plane d = a·x + b·y + c, so its disparity-space
 normal (−∂d/∂x, −∂d/∂y, 1)/‖·‖ is constant per plane and needs no intrinsics. The gradients are
-3×3 Scharr (default) or Sobel filters; with ``normalised=True`` (the default, [R]) the kernel is
+3×3 Scharr (default) or Sobel filters; with ``normalised=True`` (the default here) the kernel is
 divided by its weight (Scharr ÷ 32, Sobel ÷ 8) so that it is a true derivative and a plane gives
 exactly (−a, −b, 1)/‖·‖. ``normalised=False`` is the authors' unnormalised kernel (≈ 32·∂d/∂x for
-Scharr), kept as an option.
+Scharr): a plane gives (−32a, −32b, 1)/‖·‖.
+
+Every sample's normals (datasets, synthetic scenes, KITTI pseudo normals) and every prediction's are
+true-derivative normals (gain 1). The network learns the kernel its config declares
+(``NINetConfig.normal_gain``, by default the authors' gain 32, §5): :mod:`ninet.data.pyramid` converts the
+targets to it and :func:`ninet.geometry.rescale_normals` converts between gains exactly.
 
 A normal is valid where its whole 3×3 window is valid ground truth and inside the image, so
 invalid pixels (zero-filled before the convolution) never reach a valid normal.
@@ -51,6 +56,17 @@ def gradient_kernels(
     if normalised:
         kx = kx / weight
     return torch.stack((kx, kx.t())).unsqueeze(1)
+
+
+def kernel_gain(kernel: str = "scharr", normalised: bool = True) -> float:
+    """The gain of :func:`gradient_kernels` over a true derivative: 1 normalised, else 32 (Scharr) or 8 (Sobel).
+
+    Raises:
+        ConfigError: for an unknown kernel name.
+    """
+    if kernel not in _KERNELS:
+        raise ConfigError(f"unknown gradient kernel '{kernel}'; known kernels: {', '.join(_KERNELS)}")
+    return 1.0 if normalised else _KERNELS[kernel][1]
 
 
 def _check_valid(disparity: torch.Tensor, valid: torch.Tensor | None) -> torch.Tensor:

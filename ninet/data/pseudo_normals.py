@@ -1,4 +1,7 @@
-"""KITTI pseudo normals (spec §5, paper §4.2): dense teacher disparity fused with sparse ground truth.
+"""KITTI pseudo normals (spec §5, paper §4.2): dense teacher disparity fused with sparse ground truth; the cache.
+
+The fusion and the cache's reader and writer live here; the job that runs a teacher over a dataset
+is :func:`ninet.pseudo_labels.compute_pseudo_normals`.
 
 N_pseudo: normals of a dense teacher disparity (SGBM with holes filled, or a ninet checkpoint).
 N_sparse: normals of the sparse ground truth where all 8 neighbours have ground truth (mask M).
@@ -12,7 +15,7 @@ import zipfile
 import zlib
 from pathlib import Path
 from tokenize import TokenError
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -52,40 +55,11 @@ def fuse_pseudo_normals(pseudo: np.ndarray, sparse: np.ndarray, sparse_valid: np
     }
 
 
-def sgbm_teacher(max_disp: int = 192) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
-    """Dense teacher: OpenCV SGBM, holes filled row-wise, 5×5 median."""
-    import cv2
-
-    from ninet.classical import fill_holes, sgbm_disparity
-
-    def teach(left: np.ndarray, right: np.ndarray) -> np.ndarray:
-        disparity, valid = sgbm_disparity(left, right, max_disp)
-        return cv2.medianBlur(fill_holes(disparity, valid), 5)
-
-    return teach
-
-
-def checkpoint_teacher(path: str | Path, device: str = "cpu") -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
-    """Dense teacher: a ninet checkpoint's full-resolution disparity."""
-    import torch
-
-    from ninet.checkpoint import load_checkpoint
-
-    model, _ = load_checkpoint(path, device)
-
-    def teach(left: np.ndarray, right: np.ndarray) -> np.ndarray:
-        to_tensor = lambda a: torch.from_numpy(a).permute(2, 0, 1)[None].float().div(255).to(device)  # noqa: E731
-        with torch.inference_mode():
-            return model(to_tensor(left), to_tensor(right)).disparity[0, 0].float().cpu().numpy()
-
-    return teach
-
-
 def write_pseudo_normals(path: Path, fused: dict[str, np.ndarray], teacher: str) -> None:
     """Cache one frame's fused normals (float16) and weights as a compressed .npz, atomically."""
     import io as stdio
 
-    from ninet.io._files import write_bytes
+    from ninet.io.files import write_bytes
 
     buffer = stdio.BytesIO()
     np.savez_compressed(
@@ -122,28 +96,3 @@ def read_pseudo_normals(path: Path, size: tuple[int, int]) -> dict[str, Any]:
             zlib.error) as exc:  # fmt: skip
         raise DataError(f"{path}: unreadable pseudo-normal cache ({exc}); recompute with ninet pseudo-normals") from None
     return {"normals": normals, "normal_valid": weight > 0, "normal_weight": weight}
-
-
-def compute_pseudo_normals(dataset, out_dir: Path, teacher: str = "sgbm", progress: Callable[[], None] | None = None) -> list[Path]:
-    """Compute and cache pseudo normals for every KITTI frame with ground truth in ``dataset``.
-
-    Files go to ``out_dir/<year>/<frame>.npz`` — the layout the KITTI datasets read through
-    ``@normals=out_dir`` (or by default from ``ROOT/pseudo_normals``).
-    """
-    from ninet import io
-    from ninet.data.base import read_gt_disparity
-
-    teach = sgbm_teacher() if teacher == "sgbm" else checkpoint_teacher(teacher)
-    written = []
-    for record in dataset.records:
-        if record.disparity is None:
-            continue
-        left, right = io.read_image(record.left), io.read_image(record.right)
-        sparse, valid = read_gt_disparity(record)
-        fused = fuse_pseudo_normals(teach(left, right), sparse, valid)
-        path = out_dir / record.extra["year"] / f"{record.left.stem}.npz"
-        write_pseudo_normals(path, fused, teacher if teacher == "sgbm" else f"checkpoint:{teacher}")
-        written.append(path)
-        if progress:
-            progress()
-    return written

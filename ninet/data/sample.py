@@ -22,7 +22,9 @@ class StereoSample:
         normal_weight: (1, H, W) float32 per-pixel normal-loss weight (1 where valid; KITTI pseudo
             normals use 1.5 / 1.0 / 0.5, spec §5); 0 where unknown.
         occlusion: (1, H, W) bool, True where the left pixel is not visible in the right view.
-        has_occlusion: whether ``occlusion`` comes from the dataset (False: unknown, all False).
+        occlusion_source: where ``occlusion`` came from (:data:`ninet.data.occlusion.SOURCES`): "dataset"
+            (the dataset's own mask), "kitti-noc", "lr-right-gt", "lr-left-gt" (derived), or "none"
+            (unknown: all False). :attr:`has_occlusion` is whether it is known.
         masks: extra named (1, H, W) bool masks (e.g. Middlebury v2 ``nonocc``/``all``/``disc``).
         meta: dataset name, split, index, source paths, …
     """
@@ -35,9 +37,14 @@ class StereoSample:
     normal_valid: torch.Tensor
     normal_weight: torch.Tensor
     occlusion: torch.Tensor
-    has_occlusion: bool = False
+    occlusion_source: str = "none"
     masks: dict[str, torch.Tensor] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def has_occlusion(self) -> bool:
+        """Whether :attr:`occlusion` is known (its :attr:`occlusion_source` is not "none")."""
+        return self.occlusion_source != "none"
 
     @property
     def has_disparity(self) -> bool:
@@ -60,8 +67,12 @@ class StereoSample:
         occlusion: np.ndarray | None = None,
         masks: dict[str, np.ndarray] | None = None,
         meta: dict[str, Any] | None = None,
+        occlusion_source: str | None = None,
     ) -> "StereoSample":
-        """Build from numpy arrays: images (H, W, 3) uint8, maps (H, W), normals (H, W, 3)."""
+        """Build from numpy arrays: images (H, W, 3) uint8, maps (H, W), normals (H, W, 3).
+
+        ``occlusion_source`` names where ``occlusion`` came from (default "dataset"; "none" without one).
+        """
         h, w = left.shape[:2]
         image = lambda a: torch.from_numpy(np.ascontiguousarray(a.transpose(2, 0, 1))).float().div_(255.0)  # noqa: E731
         plane = lambda a, dtype: torch.from_numpy(np.ascontiguousarray(a)).to(dtype).view(1, h, w)  # noqa: E731
@@ -77,7 +88,7 @@ class StereoSample:
             normal_valid = np.ones((h, w), bool)
         if normal_weight is None:
             normal_weight = normal_valid.astype(np.float32)
-        has_occlusion = occlusion is not None
+        occlusion_source = "none" if occlusion is None else occlusion_source or "dataset"
         if occlusion is None:
             occlusion = np.zeros((h, w), bool)
         return cls(
@@ -89,7 +100,7 @@ class StereoSample:
             normal_valid=plane(normal_valid, torch.bool),
             normal_weight=plane(np.where(normal_valid, normal_weight, 0), torch.float32),
             occlusion=plane(occlusion, torch.bool),
-            has_occlusion=has_occlusion,
+            occlusion_source=occlusion_source,
             masks={k: plane(v, torch.bool) for k, v in (masks or {}).items()},
             meta=dict(meta or {}),
         )

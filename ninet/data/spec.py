@@ -4,12 +4,20 @@
 
     sceneflow:/data/sceneflow@final@test   kitti2015:/data/kitti15@noc      kitti:/data/k12,/data/k15
     middlebury:/data/MiddEval3@Q           folder:/data/pairs               folder:/data@left=*_L.png@right=*_R.png
-    synth          synth:2000          synth:500@320x640@textures=/photos@seed=7
+    drivingstereo:/data/drivingstereo      eth3d:/data/eth3d                karlsruhe:/data/karlsruhe
+    kitti_raw:/data/kitti_raw              synth          synth:2000        synth:500@320x640@textures=/photos@seed=7
 
 Options: a split (``train``, ``val``, ``test``, ``training``, ``all``), then per kind: Scene Flow
 ``clean``/``final``; KITTI ``occ``/``noc`` and ``normals=DIR`` (pseudo-normal cache); Middlebury
 ``F``/``H``/``Q`` and ``perfect``/``imperfect``; folder ``left=GLOB``, ``right=GLOB``, ``disp=GLOB``;
 synth ``HxW``, ``textures=DIR``, ``seed=N``, ``val`` (the held-out seed range).
+
+Whole-folder kinds (:data:`WHOLE_FOLDER_KINDS`: ``middlebury``, ``drivingstereo``, ``eth3d``,
+``karlsruhe``, ``kitti_raw``) read every pair of the folder named, whatever split the caller asks for
+(training's ``train``, validation's ``val``): what a folder is used for is its role
+(:mod:`ninet.data.roles`). A split written in the spec selects the layout's own halves
+(``drivingstereo:…@test``, ``eth3d:…@training``). :data:`NATURAL_SPLITS` is the split ``ninet eval``
+takes for each kind when none is given.
 """
 
 from __future__ import annotations
@@ -23,8 +31,20 @@ from torch.utils.data import ConcatDataset, Dataset
 from ninet.data.base import Transform
 from ninet.errors import DataError
 
-KINDS = ("sceneflow", "kitti2012", "kitti2015", "kitti", "middlebury", "folder", "synth")
+KINDS = (
+    "sceneflow", "kitti2012", "kitti2015", "kitti", "middlebury", "folder",
+    "drivingstereo", "eth3d", "karlsruhe", "kitti_raw", "synth",
+)  # fmt: skip
 SPLIT_WORDS = ("train", "val", "test", "training", "all")
+#: kinds whose spec names one folder read whole (module docstring); their loader takes ``(root, split)``
+WHOLE_FOLDER_KINDS = ("middlebury", "drivingstereo", "eth3d", "karlsruhe", "kitti_raw")
+#: the split each kind is evaluated on when none is given: Scene Flow's official TEST, KITTI's held-out
+#: ``val``, synth's held-out seeds; the whole folder elsewhere
+NATURAL_SPLITS = {
+    "sceneflow": "test", "kitti2012": "val", "kitti2015": "val", "kitti": "val", "synth": "val",
+    **{kind: "all" for kind in ("folder", *WHOLE_FOLDER_KINDS)},
+}  # fmt: skip
+DEFAULT_SPLIT = "all"
 
 
 @dataclass(frozen=True)
@@ -88,7 +108,8 @@ def _check_options(spec: DatasetSpec, flags: tuple[str, ...], keys: tuple[str, .
 
 def open_spec(spec: DatasetSpec, split: str = "train", transform: Transform | None = None, seed: int = 0) -> Dataset:
     """The dataset a parsed spec names (``split`` unless the spec states one)."""
-    from ninet.data import folder, kitti, middlebury, sceneflow, synth_dataset
+    from ninet.data import drivingstereo, eth3d, folder, karlsruhe, kitti, kitti_raw, middlebury, sceneflow
+    from ninet.data.synth import dataset as synth_dataset
 
     split = spec.split or split
     if spec.kind == "sceneflow":
@@ -106,6 +127,11 @@ def open_spec(spec: DatasetSpec, split: str = "train", transform: Transform | No
     if spec.kind == "middlebury":
         _check_options(spec, ("F", "H", "Q", "perfect", "imperfect"), ())
         return middlebury.middlebury(spec.paths[0], _flag(spec, ("F", "H", "Q"), None), _flag(spec, ("perfect", "imperfect"), None), transform, seed)
+    if spec.kind in ("drivingstereo", "eth3d", "karlsruhe", "kitti_raw"):
+        _check_options(spec, (), ())
+        loader = {"drivingstereo": drivingstereo.drivingstereo, "eth3d": eth3d.eth3d,
+                  "karlsruhe": karlsruhe.karlsruhe, "kitti_raw": kitti_raw.kitti_raw}[spec.kind]  # fmt: skip
+        return loader(spec.paths[0], spec.split or "all", transform, seed)
     if spec.kind == "folder":
         _check_options(spec, (), ("left", "right", "disp"))
         return folder.folder(spec.paths[0], spec.options.get("left"), spec.options.get("right"), spec.options.get("disp"), transform, seed)

@@ -15,6 +15,10 @@ KITTI (``KEY: numbers`` lines): the object files (``P0`` … ``P3``, ``R0_rect``
 ``Tr_imu_to_velo``) and the raw ``calib_cam_to_cam.txt`` (``P_rect_02``, ``P_rect_03``, ``K_00``,
 ``calib_time``, …). The fourth column of a rectified projection holds f·t_x, so the baseline is
 (P2[0,3] − P3[0,3]) / P2[0,0].
+
+Each file type is read into its own record (every field of the file), and every record gives the one
+camera type, :class:`ninet.geometry.Intrinsics` (baseline in metres), through ``.intrinsics``;
+:func:`read_intrinsics` reads either format straight into it. Depth is :func:`ninet.geometry.depth_from_disparity`.
 """
 
 from __future__ import annotations
@@ -27,8 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ninet.errors import DataError
-from ninet.io._files import LFS_POINTER, describe_start, read_bytes
+from ninet.errors import ConfigError, DataError
+from ninet.geometry import Intrinsics
+from ninet.io.files import LFS_POINTER, describe_start, read_bytes
 
 #: largest image side (and ndisp) accepted, as for PFM headers
 _MAX_SIDE = 100_000
@@ -36,16 +41,6 @@ _MIDDLEBURY_REQUIRED = ("cam0", "cam1", "doffs", "baseline", "width", "height")
 _MIDDLEBURY_KNOWN = (*_MIDDLEBURY_REQUIRED, "ndisp", "vmin", "vmax")
 #: KITTI keys of the left (2) and right (3) colour cameras' rectified projections, by file style
 _KITTI_KEYS = {"P2": ("P2", "P_rect_02"), "P3": ("P3", "P_rect_03")}
-
-
-def _depth(numerator: float, disparity: np.ndarray, offset: float = 0.0) -> np.ndarray:
-    """numerator / (d + offset); +inf where d + offset ≤ 0; NaN stays NaN. float32 in → float32 out, else float64."""
-    d = np.asarray(disparity)
-    dtype = d.dtype if d.dtype in (np.float32, np.float64) else np.dtype(np.float64)
-    denominator = d.astype(np.float64) + offset
-    with np.errstate(divide="ignore", invalid="ignore"):
-        depth = np.where(denominator <= 0, np.inf, numerator / denominator)
-    return depth.astype(dtype)
 
 
 def _frozen(array: np.ndarray) -> np.ndarray:
@@ -96,17 +91,23 @@ class MiddleburyCalib:
         """Principal point y of the left camera, cam0[1, 2], pixels."""
         return float(self.cam0[1, 2])
 
-    def depth_from_disparity(self, disparity: np.ndarray) -> np.ndarray:
-        """Depth Z = baseline · f / (d + doffs), in the baseline's unit: millimetres.
+    @property
+    def intrinsics(self) -> Intrinsics:
+        """The left camera: fx, fy, cx, cy from ``cam0``, the baseline converted from millimetres to
+        metres, ``doffs`` as stored, ``size`` (height, width).
 
-        Args:
-            disparity: any shape, pixels (left-view disparity at this calibration's resolution).
-
-        Returns:
-            Same shape; float32 for float32 input, else float64; millimetres. +inf where
-            d + doffs ≤ 0 (no finite depth), 0 where d = +inf, NaN where d is NaN.
+        Raises:
+            ConfigError: values :class:`~ninet.geometry.Intrinsics` rejects (a focal length or baseline ≤ 0).
         """
-        return _depth(self.baseline * self.focal, disparity, self.doffs)
+        return Intrinsics(
+            fx=self.focal,
+            fy=float(self.cam0[1, 1]),
+            cx=self.cx,
+            cy=self.cy,
+            baseline=self.baseline / 1000.0,
+            doffs=self.doffs,
+            size=(self.height, self.width),
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -146,17 +147,15 @@ class KittiCalib:
         """Distance between the colour cameras, (P2[0, 3] − P3[0, 3]) / P2[0, 0], metres (≈ 0.54)."""
         return float((self.P2[0, 3] - self.P3[0, 3]) / self.P2[0, 0])
 
-    def depth_from_disparity(self, disparity: np.ndarray) -> np.ndarray:
-        """Depth Z = focal · baseline / d, metres.
+    @property
+    def intrinsics(self) -> Intrinsics:
+        """The left colour camera (image_2): fx, fy, cx, cy from ``P2``, the baseline in metres, doffs 0,
+        no size (the file does not state it).
 
-        Args:
-            disparity: any shape, pixels, at the calibration's resolution (image_2 as the left view).
-
-        Returns:
-            Same shape; float32 for float32 input, else float64; metres. +inf where d ≤ 0 (KITTI's
-            0 = no ground truth), NaN where d is NaN.
+        Raises:
+            ConfigError: values :class:`~ninet.geometry.Intrinsics` rejects (a baseline ≤ 0).
         """
-        return _depth(self.focal * self.baseline, disparity)
+        return Intrinsics(fx=self.focal, fy=float(self.P2[1, 1]), cx=self.cx, cy=self.cy, baseline=self.baseline)
 
 
 def _text(path: Path, data: bytes, what: str) -> str:
@@ -331,3 +330,23 @@ def read_calib(path: str | os.PathLike) -> MiddleburyCalib | KittiCalib:
         f"{path}: not a recognised calibration file: no 'cam0=' line (Middlebury/ETH3D calib.txt) "
         f"and no 'P2:' or 'P_rect_02:' line (KITTI); starts with {text[:40]!r}"
     )
+
+
+def read_intrinsics(path: str | os.PathLike) -> Intrinsics:
+    """The left camera of a calibration file (either format, as :func:`read_calib` recognises it).
+
+    Args:
+        path: a Middlebury 2014 / ETH3D ``calib.txt`` or a KITTI calibration file.
+
+    Returns:
+        Its :class:`~ninet.geometry.Intrinsics` (``.intrinsics`` of the record): pixels, baseline in metres.
+
+    Raises:
+        DataError: one line starting with the path: whatever :func:`read_calib` rejects, or values
+        that cannot describe a camera (a focal length or baseline ≤ 0).
+    """
+    calib = read_calib(path)
+    try:
+        return calib.intrinsics
+    except ConfigError as error:
+        raise DataError(f"{path}: {error}") from None

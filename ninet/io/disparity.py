@@ -2,17 +2,14 @@
 
 from __future__ import annotations
 
-import io
-import math
 import os
 from pathlib import Path
-from tokenize import TokenError
 
 import numpy as np
 
 from ninet.errors import DataError
-from ninet.io._files import describe_start, read_bytes
 from ninet.io.disparity_png import read_kitti_disparity
+from ninet.io.npy import read_npy
 from ninet.io.pfm import read_pfm
 
 SUPPORTED_EXTENSIONS = (".pfm", ".png", ".npy")
@@ -54,7 +51,7 @@ def read_disparity(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     elif suffix == ".png":
         return read_kitti_disparity(path)
     elif suffix == ".npy":
-        disparity = _read_npy(path)
+        disparity = read_npy(path, "disparity")
         valid = np.isfinite(disparity) & (disparity > 0)
     else:
         raise DataError(
@@ -63,33 +60,3 @@ def read_disparity(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
         )
     disparity[~valid] = 0.0
     return disparity, valid
-
-
-def _read_npy(path: Path) -> np.ndarray:
-    """A 2-D float ``.npy`` as float32 (H, W); the header's size is checked against the file before loading."""
-    path, data = read_bytes(path, ".npy disparity")
-    stream = io.BytesIO(data)
-    try:
-        version = np.lib.format.read_magic(stream)
-        read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
-        shape, fortran_order, dtype = read_header(stream)
-    except (ValueError, SyntaxError, TokenError, RecursionError, EOFError) as error:  # numpy's header parser's errors
-        if not data.startswith(b"\x93NUMPY"):
-            raise DataError(f"{path}: not a NumPy .npy file: {describe_start(data)}") from None
-        raise DataError(f"{path}: bad .npy header: {error}") from None
-    if dtype.hasobject or dtype.kind != "f" or dtype.fields is not None:
-        raise DataError(f"{path}: expected a 2-D float disparity array, got dtype {dtype} with shape {shape}")
-    if len(shape) != 2:
-        raise DataError(f"{path}: expected a 2-D float disparity array (H, W), got shape {shape}")
-    expected = math.prod(shape) * dtype.itemsize
-    available = len(data) - stream.tell()
-    if available < expected:
-        raise DataError(
-            f"{path}: truncated .npy: header declares {'×'.join(map(str, shape))} {dtype} ({expected} bytes) "
-            f"but only {available} bytes follow"
-        )
-    try:
-        array = np.load(io.BytesIO(data), allow_pickle=False)
-    except (ValueError, OSError, EOFError) as error:
-        raise DataError(f"{path}: cannot load the .npy array: {error}") from None
-    return np.ascontiguousarray(array, dtype=np.float32)

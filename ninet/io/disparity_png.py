@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 
 from ninet.errors import DataError, ShapeError
-from ninet.io._files import decode_image, describe_image, describe_start, read_bytes, write_bytes
+from ninet.io.files import decode_image, describe_image, describe_start, read_bytes, write_bytes
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 #: KITTI stores disparity in 1/256 px steps

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 
 from ninet.errors import DataError, ShapeError
-from ninet.io._files import decode_image, describe_image, read_bytes, write_bytes
+from ninet.io.files import decode_image, describe_image, read_bytes, write_bytes
 
 #: extension → OpenCV encoder extension, for :func:`write_image`
 _WRITE_EXTENSIONS = {".png": ".png", ".jpg": ".jpg", ".jpeg": ".jpg"}

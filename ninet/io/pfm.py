@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ninet.errors import DataError, ShapeError
-from ninet.io._files import describe_start, preview, read_bytes, write_bytes
+from ninet.io.files import describe_start, preview, read_bytes, write_bytes
 
 #: largest width or height accepted in a header, in pixels
 MAX_SIDE = 100_000

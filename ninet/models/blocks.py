@@ -62,6 +62,11 @@ def downsample_image(image: torch.Tensor, scale: int) -> torch.Tensor:
     return image if scale == 0 else nn.functional.avg_pool2d(image, 2**scale)
 
 
+def scale_pixels(disparity: torch.Tensor, scale: int) -> torch.Tensor:
+    """A disparity in full-resolution pixels → pixels of scale s, d / 2^s (§0); any shape."""
+    return disparity / 2**scale
+
+
 def upsample2(x: torch.Tensor) -> torch.Tensor:
     """Bilinear ×2 upsampling, no value scaling (disparity stays in full-resolution pixels, §0)."""
     return nn.functional.interpolate(x, scale_factor=2, mode="bilinear", align_corners=False)

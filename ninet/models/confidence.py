@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from ninet.models.blocks import concat, scaled
+from ninet.models.blocks import concat, scale_pixels, scaled
 from ninet.models.hourglass import Hourglass
 
 
@@ -23,4 +23,4 @@ class ConfidenceHead(nn.Module):
 
     def forward(self, disparity: torch.Tensor, error: torch.Tensor, features: torch.Tensor, scale: int) -> torch.Tensor:
         """``disparity`` (B, 1, H_s, W_s) full-resolution pixels; ``error`` E_s (B, 3, ·); ``features`` F_s."""
-        return torch.sigmoid(self.net(concat([disparity / 2**scale, error, features])))
+        return torch.sigmoid(self.net(concat([scale_pixels(disparity, scale), error, features])))

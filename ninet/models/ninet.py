@@ -7,21 +7,24 @@ from torch import nn
 
 from ninet.config import NINetConfig
 from ninet.models.aggregation import AggregationUNet, DisparityHead
-from ninet.models.blocks import ResBlock, concat, downsample_image, scaled, upsample2
+from ninet.models.blocks import ResBlock, concat, downsample_image, scale_pixels, scaled, upsample2
 from ninet.models.confidence import ConfidenceHead
 from ninet.models.correlation import Correlation
+from ninet.models.dynamic_filter import DynamicLocalFilter
 from ninet.models.encoder import FeatureEncoder
 from ninet.models.normal_net import NormalSubNet
 from ninet.models.output import StereoOutput
 from ninet.models.padding import InputPadder
 from ninet.models.propagation import Propagation
-from ninet.models.residual import ResidualStage
+from ninet.models.residual import ResidualStage, residual_update
 from ninet.models.squeezed_volume import SqueezedVolume
 from ninet.models.warp import full_precision, full_precision_forward, warped_error
 from ninet.shapes import check_shapes
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
+#: the modules with an ONNX-traceable path, chosen by their ``export`` attribute (see :meth:`NINet.for_export`)
+EXPORTABLE = (Correlation, SqueezedVolume, DynamicLocalFilter)
 
 
 class CostVolume(nn.Module):
@@ -97,6 +100,7 @@ class NINet(nn.Module):
                         normalisation=config.affinity_normalisation,
                         eps=config.affinity_eps,
                         gamma=config.affinity_gamma,
+                        per_neighbour=config.affinity_per_neighbour,
                     )
                     for s in range(4)
                 }
@@ -105,11 +109,32 @@ class NINet(nn.Module):
         self.residual = nn.ModuleDict(
             {
                 f"s{s}": ResidualStage(
-                    query_ch, feature_ch[s], width, config.attention, config.dynamic_filtering, config.dynamic_kernel
+                    query_ch,
+                    feature_ch[s],
+                    width,
+                    config.attention,
+                    config.dynamic_filtering,
+                    config.dynamic_kernel,
+                    spatial_attention=config.attention_map == "spatial",
+                    deformable=config.deformable_hourglass,
                 )
                 for s in (2, 1, 0)
             }
         )
+
+    def for_export(self, export: bool = True) -> NINet:
+        """Put the correlation, squeezed volume and dynamic filters on their ONNX-traceable paths; returns self.
+
+        The same values up to summation order (Eq. 1, Eq. 8); ``export=False`` switches back.
+        """
+        for module in self.modules():
+            if isinstance(module, EXPORTABLE):
+                module.export = export
+        return self
+
+    def normalise(self, image: torch.Tensor) -> torch.Tensor:
+        """ImageNet mean/std normalisation (§0) of (B, 3, H, W) RGB in [0, 1]."""
+        return (image - self.mean) / self.std
 
     def forward(self, left: torch.Tensor, right: torch.Tensor) -> StereoOutput:
         """Disparity, normals and confidence of a rectified pair.
@@ -123,17 +148,19 @@ class NINet(nn.Module):
         """
         dims = check_shapes(left=(left, "B 3 H W"), right=(right, "B 3 H W"))
         padder = InputPadder(dims["H"], dims["W"], self.multiple)
-        left_n, right_n = padder.pad((left - self.mean) / self.std, (right - self.mean) / self.std)
-        disparities, normals, confidences = self.forward_padded(left_n, right_n)
+        left_n, right_n = padder.pad(self.normalise(left), self.normalise(right))
+        disparities, normals, confidences, rated = self.pipeline(left_n, right_n)
         crop = lambda maps: [padder.unpad(m, s) for s, m in enumerate(maps)] if maps else None
-        disparities, normals, confidences = crop(disparities), crop(normals), crop(confidences)
+        disparities, normals, confidences, rated = crop(disparities), crop(normals), crop(confidences), crop(rated)
         return StereoOutput(
             disparity=disparities[0],
             disparities=disparities,
             normals=normals[0] if normals else None,
             normal_pyramid=normals,
+            normal_gain=self.config.normal_gain,
             confidence=confidences[0] if confidences else None,
             confidence_pyramid=confidences,
+            rated_disparities=rated,
         )
 
     # Disparities, confidences and every sampling grid stay float32 under bf16/fp16 autocast: a bf16
@@ -144,6 +171,15 @@ class NINet(nn.Module):
         """The per-scale pipeline of §4 on normalised images padded to ``multiple``.
 
         Returns ``[d_0 … d_3]``, ``[n_0 … n_3]`` or None, ``[c_0 … c_3]`` or None.
+        """
+        return self.pipeline(left, right)[:3]
+
+    def pipeline(
+        self, left: torch.Tensor, right: torch.Tensor
+    ) -> tuple[list[torch.Tensor], list[torch.Tensor] | None, list[torch.Tensor] | None, list[torch.Tensor] | None]:
+        """:meth:`forward_padded` and the disparities the confidences rate: ``[d_0 … d_3]``, normals,
+        confidences, and ``[d̂_0 … d̂_3]`` or None, d̂_s the disparity entering scale s, before its
+        propagation (the head's input, so the one whose error c_s is trained on).
         """
         left_pyr = [downsample_image(left, s) for s in range(4)]
         right_pyr = [downsample_image(right, s) for s in range(4)]
@@ -157,21 +193,26 @@ class NINet(nn.Module):
 
         disparity: dict[int, torch.Tensor] = {}
         confidence: dict[int, torch.Tensor] = {}
+        rated: dict[int, torch.Tensor] = {}
         for s in (3, 2, 1, 0):
             d = full_precision_forward(self.head, features[3]) if s == 3 else upsample2(disparity[s + 1])
             il, ir = left_pyr[s], right_pyr[s]
             normal = [normals[s]] if normals is not None else []
             if self.propagation is not None:
                 error = warped_error(il, ir, d, s)
+                rated[s] = d
                 confidence[s] = full_precision(self.confidence[f"s{s}"](d, error, features[s], s))
                 d = self.propagation[f"s{s}"](d, confidence[s], concat([*normal, il, ir, error]))  # Eq. 4–6
+                if self.config.propagation_clamp:
+                    d = d.clamp_min(0.0)  # a negative ã can push d̃ below 0
             if s <= 2:
                 error = warped_error(il, ir, d, s)
-                query = concat([il, ir, d / 2**s, error, *normal])
-                d = torch.relu(d + 2**s * full_precision(self.residual[f"s{s}"](query, features[s])))
+                query = concat([il, ir, scale_pixels(d, s), error, *normal])
+                d = residual_update(d, self.residual[f"s{s}"](query, features[s]), s)
             disparity[s] = d
         return (
             [disparity[s] for s in range(4)],
             normals,
             [confidence[s] for s in range(4)] if confidence else None,
+            [rated[s] for s in range(4)] if rated else None,
         )

@@ -6,6 +6,7 @@ import torch
 from torch import nn
 
 from ninet.models.blocks import scaled
+from ninet.models.correlation import shifted_right
 
 
 class SqueezedVolume(nn.Module):
@@ -15,6 +16,9 @@ class SqueezedVolume(nn.Module):
         in_ch: channels of the 1/8 features.
         levels: disparities D at 1/8 scale.
         width: channel multiplier.
+
+    Attributes:
+        export: build the volume the ONNX-traceable way (set by :meth:`ninet.models.ninet.NINet.for_export`).
     """
 
     def __init__(self, in_ch: int, levels: int, width: float = 1.0):
@@ -22,6 +26,7 @@ class SqueezedVolume(nn.Module):
         squeeze = scaled(16, width, minimum=4)
         hidden = scaled(32, width)
         self.levels = levels
+        self.export = False
         self.squeeze = nn.Conv2d(in_ch, squeeze, 1)
         self.aggregate = nn.Sequential(
             nn.Conv3d(2 * squeeze, hidden, 3, 1, 1),
@@ -34,7 +39,6 @@ class SqueezedVolume(nn.Module):
     def forward(self, left: torch.Tensor, right: torch.Tensor) -> torch.Tensor:
         """``left``, ``right`` (B, C, H, W) → (B, D, H, W) volume channels."""
         fl, fr = self.squeeze(left), self.squeeze(right)
-        b, c, h, w = fl.shape
-        padded = nn.functional.pad(fr, (self.levels - 1, 0)).unfold(3, w, 1).flip(3)  # (B, c, H, D, W): f_r(x − d)
-        volume = torch.cat([fl[:, :, None].expand(b, c, self.levels, h, w), padded.permute(0, 1, 3, 2, 4)], dim=1)
+        shifted = shifted_right(fr, self.levels, export=self.export)  # (B, c, D, H, W): f_r(x − d)
+        volume = torch.cat([fl.unsqueeze(2).expand(-1, -1, self.levels, -1, -1), shifted], dim=1)
         return self.aggregate(volume)[:, 0]

@@ -5,6 +5,9 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from ninet.models.blocks import scale_pixels
+from ninet.models.kernels import use_fused
+from ninet.models.kernels import warp_right_to_left as fused_warp_right_to_left
 from ninet.shapes import check_shapes
 
 
@@ -61,6 +64,8 @@ def warp_right_to_left(right: torch.Tensor, disparity: torch.Tensor) -> torch.Te
         (B, C, H, W) right image warped into the left view.
     """
     dims = check_shapes(right=(right, "B C H W"), disparity=(disparity, "B 1 H W"))
+    if use_fused(right, disparity):  # the C++ kernel (ninet.models.kernels): same values
+        return fused_warp_right_to_left(right, disparity)
     h, w = dims["H"], dims["W"]
     disparity = full_precision(disparity)
     ys, xs = pixel_grid(h, w, disparity)
@@ -83,4 +88,4 @@ def warped_error(left: torch.Tensor, right: torch.Tensor, disparity: torch.Tenso
         disparity: (B, 1, H_s, W_s) in full-resolution pixels.
         scale: s, the image is 1/2^s of full resolution.
     """
-    return warp_right_to_left(right, disparity / 2**scale) - left
+    return warp_right_to_left(right, scale_pixels(disparity, scale)) - left

@@ -1,20 +1,38 @@
-"""The resolved configuration of one training run, saved as ``runs/<name>/config.json``."""
+"""The resolved configuration of one training run, saved as ``runs/<name>/config.json``.
+
+The network is carried whole: ``TrainConfig.model`` is the :class:`~ninet.config.NINetConfig` to
+build (variant, width, max disparity and every option, resolved once, e.g. by
+:func:`ninet.registry.get_config`), and everything else says how to train it.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ninet.errors import ConfigError
+from ninet.config import LEGACY_DEFAULTS, NINetConfig
+from ninet.errors import ConfigError, NinetError
+from ninet.registry import DEFAULT_VARIANT, get_config
 
 PRECISIONS = ("auto", "fp32", "bf16", "fp16")
 DEVICES = ("auto", "cpu", "cuda")
 
+#: the length of a ``ninet train`` run that names neither ``--steps``, ``--epochs`` nor a preset:
+#: about an hour on a 2-core CPU at the defaults (lite arl-ndp, batch 4, crop 256×512, synthetic
+#: scenes, bf16 autocast where oneDNN offers it). Measured on the 2-core development machine
+#: (AVX-512, no AMX), approximate because the machine was shared (load average ≈ 10): one step
+#: took 40–44 s of CPU time over its 2 threads, i.e. ≈ 22 s of wall time uncontended, so 150 steps
+#: ≈ 55 min (under that load the wall time was 100–200 s a step). One epoch of the default
+#: 10 000 synthetic scenes is 2500 steps: many hours here.
+DEFAULT_STEPS = 150
+
 #: the paper's SceneFlow schedule (§11): 40 epochs normal branch alone, then 150 joint epochs with
-#: lr 1e-3 → 4e-4 (20) → 1e-4 (40) → 4e-5 (100); Adam (0.9, 0.999), batch 8, crop 320×640
+#: lr 1e-3 → 4e-4 (20) → 1e-4 (40) → 4e-5 (100); Adam (0.9, 0.999), batch 8, crop 320×640 (and max
+#: disparity 192: every variant's own, in its record)
 PRESETS: dict[str, dict[str, Any]] = {
     "sceneflow": {
         "epochs": 190.0,
@@ -22,7 +40,6 @@ PRESETS: dict[str, dict[str, Any]] = {
         "batch_size": 8,
         "crop": (320, 640),
         "lr": 1e-3,
-        "max_disp": 192,
     },
 }
 
@@ -31,17 +48,15 @@ PRESETS: dict[str, dict[str, Any]] = {
 class TrainConfig:
     """Everything that defines a run. Lengths are in optimiser steps unless named epochs."""
 
-    variant: str = "arl-ndp"
-    width: str | float = "lite"
-    #: further create_model overrides (e.g. {"propagation_iterations": 2})
-    model_overrides: dict[str, Any] = field(default_factory=dict)
-    max_disp: int = 192
+    #: the network, whole (e.g. ``get_config("r", width=0.125, max_disp=64)``); its max_disp also
+    #: bounds the ground truth the losses and validation use
+    model: NINetConfig = field(default_factory=lambda: get_config(DEFAULT_VARIANT))
     #: dataset spec(s) to train on; the default is synthetic scenes generated on the fly
     data: str = "synth"
     #: dataset spec to validate on; None: a fixed held-out synthetic set (or the data's val split)
     val: str | None = None
     val_count: int = 8
-    #: run length: ``steps`` wins over ``epochs``; neither → 1 epoch
+    #: run length: ``steps`` wins over ``epochs``; neither → 1 epoch (the CLI's default is DEFAULT_STEPS)
     steps: int | None = None
     epochs: float | None = None
     batch_size: int = 4
@@ -74,22 +89,45 @@ class TrainConfig:
     init_checkpoint: str | None = None
 
     def __post_init__(self) -> None:
+        if not isinstance(self.model, NINetConfig):
+            raise ConfigError(f"TrainConfig.model must be a NINetConfig, got {type(self.model).__name__}")
         self.crop = tuple(self.crop)
         self.milestones, self.lr_factors, self.betas = tuple(self.milestones), tuple(self.lr_factors), tuple(self.betas)
+        problem = self.problem()
+        if problem is not None:
+            raise ConfigError(problem)
+
+    def problem(self) -> str | None:
+        """The first invalid value, as one line naming its option, or None (checked before a run creates anything)."""
         if self.precision not in PRECISIONS:
-            raise ConfigError(f"--precision must be one of {', '.join(PRECISIONS)}, got '{self.precision}'")
+            return f"--precision must be one of {', '.join(PRECISIONS)}, got '{self.precision}'"
         if self.device not in DEVICES and not str(self.device).startswith("cuda:"):
-            raise ConfigError(f"--device must be one of {', '.join(DEVICES)} (or cuda:N), got '{self.device}'")
-        if len(self.crop) != 2 or min(self.crop) < 64 or any(c % 64 for c in self.crop):
-            raise ConfigError(f"--crop must be HxW with both sides multiples of 64 (the network's stride), got {self.crop}")
-        if self.batch_size < 1 or self.lr <= 0:
-            raise ConfigError("--batch-size must be ≥ 1 and --lr > 0")
-        if self.steps is not None and self.steps < 1 or self.epochs is not None and self.epochs <= 0:
-            raise ConfigError("--steps and --epochs must be positive")
-        if not 0 <= self.normal_fraction < 1:
-            raise ConfigError(f"normal_fraction must be in [0, 1), got {self.normal_fraction}")
+            return f"--device must be one of {', '.join(DEVICES)} (or cuda:N), got '{self.device}'"
+        if len(self.crop) != 2 or not all(_is_int(c) for c in self.crop) or min(self.crop) < 64 or any(c % 64 for c in self.crop):
+            return f"--crop must be HxW with both sides multiples of 64 (the network's stride), got {self.crop}"
+        counts = {"--batch-size": (self.batch_size, 1), "--steps": (self.steps, 1), "--log-every": (self.log_every, 1),
+                  "--checkpoint-every": (self.checkpoint_every, 1), "--max-bad-steps": (self.max_bad_steps, 1),
+                  "--val-every": (self.val_every, 0), "--workers": (self.workers, 0), "--seed": (self.seed, 0),
+                  "val_count": (self.val_count, 1)}  # fmt: skip
+        for option, (value, least) in counts.items():
+            if value is not None and (not _is_int(value) or value < least):
+                return f"{option} must be a whole number ≥ {least}, got {value}"
+        if not _positive(self.lr):
+            return f"--lr must be a finite number > 0, got {self.lr}"
+        if self.epochs is not None and not _positive(self.epochs):
+            return f"--epochs must be a finite number > 0, got {self.epochs}"
+        if not (math.isfinite(self.normal_fraction) and 0 <= self.normal_fraction < 1):
+            return f"normal_fraction must be in [0, 1), got {self.normal_fraction}"
         if len(self.milestones) != len(self.lr_factors):
-            raise ConfigError("milestones and lr_factors must have the same length")
+            return f"--milestones: {len(self.milestones)} given for {len(self.lr_factors)} lr factors"
+        m = self.milestones
+        if not all(math.isfinite(v) and 0 < v < 1 for v in m) or any(a >= b for a, b in zip(m, m[1:])):
+            return f"--milestones must be increasing fractions in (0, 1), got {','.join(map(str, m))}"
+        if not all(_positive(f) for f in self.lr_factors):
+            return f"lr_factors must be finite numbers > 0, got {self.lr_factors}"
+        if len(self.betas) != 2 or not all(math.isfinite(b) and 0 <= b < 1 for b in self.betas):
+            return f"betas must be two numbers in [0, 1), got {self.betas}"
+        return None
 
     @classmethod
     def with_preset(cls, preset: str | None, **values: Any) -> "TrainConfig":
@@ -104,17 +142,60 @@ class TrainConfig:
         return cls(**{**base, **{k: v for k, v in values.items() if v is not None}, "preset": preset})
 
     def to_dict(self) -> dict[str, Any]:
+        """JSON-ready values; ``model`` is the network config's own dict."""
         return dataclasses.asdict(self)
 
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> "TrainConfig":
+        """The inverse of :meth:`to_dict` (a model config of an earlier ninet gets its legacy defaults)."""
+        return cls(**{**values, "model": NINetConfig.from_stored(values["model"])})
+
     def save(self, path: Path, **extra: Any) -> None:
-        from ninet.io._files import write_bytes
+        """Write ``{"train": to_dict(), **extra}`` as JSON."""
+        from ninet.io.files import write_bytes
 
         write_bytes(path, json.dumps({"train": self.to_dict(), **extra}, indent=2, default=str).encode())
 
     @classmethod
     def load(cls, path: Path) -> "TrainConfig":
+        """Read a run's config.json, also in the layout written before ``model`` was carried whole.
+
+        Raises:
+            ConfigError: naming ``path``: not a run config, or a model config that is not valid here.
+        """
         try:
-            data = json.loads(path.read_text())["train"]
-            return cls(**data)
-        except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+            saved = json.loads(path.read_text())
+            values = _upgraded(saved["train"], saved.get("model"))
+            return cls.from_dict(values)
+        except NinetError as exc:
+            raise ConfigError(f"{path}: {exc}") from None
+        except (OSError, json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:
             raise ConfigError(f"{path}: not a ninet run config ({exc})") from None
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _positive(value: Any) -> bool:
+    """A finite number > 0 (NaN and inf are not)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0
+
+
+#: the fields that held the network before ``model`` did (run folders written by ninet 0.1.0)
+_OLD_MODEL_FIELDS = ("variant", "width", "model_overrides", "max_disp")
+
+
+def _upgraded(train: dict[str, Any], model: dict[str, Any] | None) -> dict[str, Any]:
+    """``train`` with the old layout's variant, width, model_overrides and max_disp replaced by ``model``:
+    the resolved network config the old layout saved beside it, or else rebuilt from those fields."""
+    if "variant" not in train:
+        return train
+    old = {key: train[key] for key in _OLD_MODEL_FIELDS if key in train}
+    rest = {key: value for key, value in train.items() if key not in _OLD_MODEL_FIELDS}
+    if model is None:
+        overrides = {key: old[key] for key in ("width", "max_disp") if key in old}
+        explicit = {**old.get("model_overrides", {}), **overrides}
+        model = get_config(old["variant"], **explicit).to_dict()
+        model = {k: v for k, v in model.items() if k not in LEGACY_DEFAULTS or k in explicit}  # as trained then
+    return {**rest, "model": model}

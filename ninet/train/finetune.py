@@ -9,18 +9,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from ninet.checkpoint import read_metadata
 from ninet.errors import ConfigError
 from ninet.train.config import TrainConfig
 from ninet.train.events import Events
-from ninet.train.run_dir import BEST, LAST
-from ninet.train.trainer import TrainResult, train
+from ninet.train.run_dir import BEST, LAST, check_writable
 
-#: model config fields that are not create_model overrides
-_NOT_OVERRIDES = ("name", "paper_row", "description", "width", "max_disp")
+if TYPE_CHECKING:
+    from ninet.train.trainer import TrainResult
+
 FINETUNE_LR = 1e-5
+#: each stage's length, crop and batch unless given (the paper's 200 epochs)
+FINETUNE_DEFAULTS: dict[str, Any] = {"epochs": 200.0, "crop": (320, 768), "batch_size": 4}
 
 
 @dataclass
@@ -33,11 +34,13 @@ class StageResult:
 
 def stage_configs(checkpoint: str | Path, kitti2012: str | None, kitti2015: str | None, normals: str | None = None,
                   **train_values: Any) -> list[tuple[str, TrainConfig]]:  # fmt: skip
-    """The stages for the given roots: mixed (when both are given), kitti2012, kitti2015."""
+    """The stages for the given roots: mixed (when both are given), kitti2012, kitti2015; each trains the
+    network ``checkpoint`` describes (its config whole)."""
+    from ninet.checkpoint import read_config
+
     if not kitti2012 and not kitti2015:
         raise ConfigError("finetune needs --kitti2012 PATH and/or --kitti2015 PATH")
-    meta = read_metadata(checkpoint)
-    model = meta["config"]
+    model = read_config(checkpoint)
     suffix = f"@normals={normals}" if normals else ""
     specs = []
     if kitti2012 and kitti2015:
@@ -47,14 +50,11 @@ def stage_configs(checkpoint: str | Path, kitti2012: str | None, kitti2015: str 
     if kitti2015:
         specs.append(("kitti2015", f"kitti2015:{kitti2015}{suffix}"))
     base = TrainConfig(
-        variant=model["name"],
-        width=model["width"],
-        max_disp=model["max_disp"],
-        model_overrides={k: v for k, v in model.items() if k not in _NOT_OVERRIDES},
+        model=model,
         lr=FINETUNE_LR,
         milestones=(),
         lr_factors=(),
-        **{"epochs": 200.0, "crop": (320, 768), "batch_size": 4, **{k: v for k, v in train_values.items() if v is not None}},
+        **{**FINETUNE_DEFAULTS, **{k: v for k, v in train_values.items() if v is not None}},
     )
     return [(stage, replace(base, data=spec, val=f"{spec}@val")) for stage, spec in specs]
 
@@ -62,12 +62,20 @@ def stage_configs(checkpoint: str | Path, kitti2012: str | None, kitti2015: str 
 def finetune(checkpoint: str | Path, kitti2012: str | None = None, kitti2015: str | None = None, out: str = "runs",
              name: str = "finetune", normals: str | None = None, events: Events | None = None,
              **train_values: Any) -> list[StageResult]:  # fmt: skip
-    """Run every stage; each starts from the previous stage's best checkpoint (or its last, without validation)."""
+    """Run every stage; each starts from the previous stage's best checkpoint (or its last, without validation).
+
+    Every stage's config and the output folder are checked before the first stage starts.
+    """
+    from ninet.train.job import run
+
     results: list[StageResult] = []
     start = str(checkpoint)
-    for k, (stage, config) in enumerate(stage_configs(checkpoint, kitti2012, kitti2015, normals, **train_values), 1):
+    stages = stage_configs(checkpoint, kitti2012, kitti2015, normals, **train_values)
+    check_writable(Path(out), "--out ")
+    check_writable(Path(out) / name, "--name ")
+    for k, (stage, config) in enumerate(stages, 1):
         config = replace(config, init_checkpoint=start, out=str(Path(out) / name), name=f"{k}-{stage}")
-        result = train(config, events=events, handle_signals=True)
+        result = run(config, events=events, handle_signals=True)
         best = result.run_dir / BEST
         chosen = best if best.exists() else result.run_dir / LAST
         results.append(StageResult(stage, result, chosen, result.last_validation))

@@ -86,7 +86,7 @@ class CheckpointStore:
     # ------------------------------------------------------------------------------ writing
     def commit(self, step: int, write_weights: Callable[[Path], Any], write_state: Callable[[Path], Any]) -> Checkpoint:
         """Write step ``step``'s files (each ``write_*(path)`` writes one atomically), then the links, then the manifest."""
-        from ninet.io._files import write_bytes
+        from ninet.io.files import write_bytes
 
         paths = self.paths(step)
         try:

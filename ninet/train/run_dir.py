@@ -6,11 +6,12 @@ import json
 import os
 import time
 from pathlib import Path
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from ninet.errors import ConfigError
+
+if TYPE_CHECKING:
+    import numpy as np
 
 CONFIG = "config.json"
 METRICS = "metrics.jsonl"
@@ -18,21 +19,71 @@ SAMPLES = "samples.jsonl"  # one line per step: the (epoch, index) draws of its 
 LAST, BEST, STATE = "last.safetensors", "best.safetensors", "last.train.safetensors"
 
 
+def check_writable(path: Path, label: str = "") -> None:
+    """Refuse, before anything is computed or created, a folder that cannot be made or written.
+
+    ``path`` need not exist: its nearest existing ancestor must be a folder this process can write.
+    ``label`` prefixes the message (e.g. ``"--out "``).
+
+    Raises:
+        ConfigError: ``path`` (or an ancestor) is a file, or the folder is not writable.
+    """
+    path = Path(path)
+    here = path
+    while not here.exists() and here != here.parent:
+        here = here.parent
+    if not here.is_dir():
+        which = "it" if here == path else str(here)
+        raise ConfigError(f"{label}{path}: {which} is a file, not a folder")
+    if not os.access(here, os.W_OK | os.X_OK):
+        which = "" if here == path else f" ({here})"
+        raise ConfigError(f"{label}{path}: not writable{which}: permission denied")
+
+
 class RunDir:
-    """Paths and writers of one run; only the main rank writes."""
+    """Paths and writers of one run; only the main rank writes.
+
+    Nothing is created until :meth:`open` (called once the run is set up and validated), so a start
+    that fails leaves no folder behind.
+    """
 
     def __init__(self, path: Path, writer: bool = True):
         self.path = path
         self.writer = writer
         self._tensorboard = None
-        if writer:
-            path.mkdir(parents=True, exist_ok=True)
-            try:  # optional: TensorBoard events when the package is installed
-                from torch.utils.tensorboard import SummaryWriter
+        self.was_empty = False  # set by open(): the folder did not exist or held nothing (a fresh run's)
 
-                self._tensorboard = SummaryWriter(str(path / "tensorboard"))
-            except ImportError:
-                self._tensorboard = None
+    def open(self) -> "RunDir":
+        """Create the folder (the writing rank), drop temporary files of a killed write, start TensorBoard events."""
+        if not self.writer:
+            return self
+        self.was_empty = not self.path.exists() or not any(self.path.iterdir())
+        for stale in [*self.path.glob(".*.tmp"), *self.path.glob("checkpoints/.*.tmp")]:  # a process killed mid-write
+            stale.unlink(missing_ok=True)
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise ConfigError(f"{self.path}: cannot create the run folder ({error.strerror or error})") from None
+        try:  # optional: TensorBoard events when the package is installed
+            from torch.utils.tensorboard import SummaryWriter
+
+            self._tensorboard = SummaryWriter(str(self.path / "tensorboard"))
+        except ImportError:
+            self._tensorboard = None
+        return self
+
+    def discard(self) -> bool:
+        """Remove the folder of a start that failed before it held anything of value (no checkpoint, no best
+        weights) and that was empty before this run; True when removed."""
+        if not (self.writer and self.was_empty and self.path.is_dir()):
+            return False
+        if (self.path / BEST).exists() or (self.path / "checkpoints").exists() or (self.path / LAST).exists():
+            return False
+        self.close()
+        import shutil
+
+        shutil.rmtree(self.path, ignore_errors=True)
+        return True
 
     @staticmethod
     def resumable(path: Path) -> bool:
@@ -69,10 +120,19 @@ class RunDir:
         elastic = "TORCHELASTIC_RESTART_COUNT" in os.environ
         if resume or run_path is not None or not (elastic and config.name):
             if resume:
+                if dist.is_main:
+                    check_writable(run_path)
                 return cls.existing(run_path, writer=dist.is_main), True
-            path = run_path or cls.fresh_path(config.out, config.name, config.variant)
+            if dist.is_main:
+                check_writable(Path(config.out), "--out ")
+            path = run_path or cls.fresh_path(config.out, config.name, config.model.name)
+            if dist.is_main:
+                check_writable(path)
             return cls(Path(dist_utils.broadcast_object(str(path), dist)), writer=dist.is_main), False
         path = Path(config.out) / config.name
+        if dist.is_main:
+            check_writable(Path(config.out), "--out ")
+            check_writable(path)
         # rank 0 looks, every rank acts on its answer (nobody has written yet)
         taken, resumable = dist_utils.broadcast_object((path.is_dir() and any(path.iterdir()), cls.resumable(path)), dist)
         if dist_utils.restart_count() == 0:
@@ -88,18 +148,16 @@ class RunDir:
 
     @classmethod
     def existing_or_new(cls, path: Path, writer: bool = True) -> "RunDir":
-        """``path`` as a run folder, with temporary files of a killed write removed."""
-        if writer:
-            for stale in [*path.glob(".*.tmp"), *path.glob("checkpoints/.*.tmp")]:  # a process killed mid-write
-                stale.unlink(missing_ok=True)
+        """``path`` as a run folder (temporary files of a killed write are removed when it is opened)."""
         return cls(path, writer)
 
     @staticmethod
     def fresh_path(out: str, name: str | None, variant: str) -> Path:
-        """``out/name``, or ``out/<variant>-<time>`` (never an existing folder's name)."""
+        """``out/name``, or ``out/<variant>-<time>`` (never an existing file's or non-empty folder's name;
+        ``-1``, ``-2`` … are appended)."""
         base = Path(out) / (name or f"{variant}-{time.strftime('%Y%m%d-%H%M%S')}")
         path, n = base, 1
-        while path.exists() and any(path.iterdir()):
+        while path.exists() and (not path.is_dir() or any(path.iterdir())):
             path, n = base.with_name(f"{base.name}-{n}"), n + 1
         return path
 
@@ -138,7 +196,7 @@ class RunDir:
 
     def truncate_after(self, step: int) -> None:
         """Drop metric and sample rows logged after ``step`` (a resumed run re-logs them)."""
-        from ninet.io._files import write_bytes
+        from ninet.io.files import write_bytes
 
         for name in (METRICS, SAMPLES):
             if self.writer and (self.path / name).exists():

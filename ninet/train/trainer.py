@@ -11,25 +11,25 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from torch.utils.data import DataLoader, Subset
+from torch.utils.data import DataLoader
 
 from ninet.checkpoint import load_weights, save_checkpoint
-from ninet.data.augment import Augment
 from ninet.data.sample import collate
-from ninet.errors import CheckpointError, DataError, DistributedError
-from ninet.losses import LossWeights, NINetLoss, normal_only_loss
-from ninet.metrics import MetricAccumulator
+from ninet.errors import CheckpointError, ConfigError, DataError, DistributedError
+from ninet.train.losses import LossWeights, NINetLoss, normal_only_loss
+from ninet.eval import MetricAccumulator
 from ninet.registry import create_model
+from ninet.runtime import autocast, memory_format, resolve_device, resolve_precision
 from ninet.train import distributed as dist_utils
 from ninet.train.config import TrainConfig
+from ninet.train.datasets import open_train_set, open_val_set
 from ninet.train.events import Events, _Silent
 from ninet.train.guard import BufferSnapshot, batch_problem, gradients_finite
 from ninet.train.manifest import CheckpointStore
-from ninet.train.precision import autocast, memory_format, resolve_device, resolve_precision
 from ninet.train.run_dir import BEST, CONFIG, RunDir
 from ninet.train.sampler import EpochIndexed, ResumableSampler
 from ninet.train.schedule import Schedule
-from ninet.training_state import load_training_state, save_training_state
+from ninet.train.state import load_training_state, save_training_state
 
 
 @dataclass
@@ -68,6 +68,8 @@ def _frozen_bn(model: torch.nn.Module) -> None:
 class Trainer:
     """One run. ``resume=True`` continues the run in ``run_path`` from its last checkpoint.
 
+    :func:`ninet.train.run` is the entry that starts or resumes a job with it.
+
     Args:
         config: the run's settings.
         run_path: the run folder (default ``config.out/config.name`` or a fresh timestamped one).
@@ -94,7 +96,10 @@ class Trainer:
             self.run, self.resume = RunDir.for_job(config, run_path, resume, self.dist)
             self.store = CheckpointStore(self.run.path)
             self._committed: int | None = None  # the newest step this process checkpointed (or resumed from)
-            self._build()
+            self._build()  # everything is validated before the run folder is created or changed
+            self.run.open()
+            if self.resume:
+                self.run.truncate_after(self.step)
         except RuntimeError as exc:
             self._raise_lost_peer(exc, "while starting")
 
@@ -106,22 +111,22 @@ class Trainer:
         if self.device.type == "cpu":
             configure_cpu(torch.get_num_threads())  # keep the caller's (or torchrun's) thread count; tune malloc
         torch.manual_seed(c.seed)
-        model = create_model(c.variant, width=c.width, max_disp=c.max_disp, **c.model_overrides)
+        model = create_model(c.model)
         if c.init_checkpoint:
             load_weights(model, c.init_checkpoint)
         self.model = model.to(self.device, memory_format=self.memory_format)
-        self.train_set = self._open_train()
-        self.val_set = self._open_val()
+        self.train_set = open_train_set(c)
+        self.val_set = open_val_set(c)
         self.sampler = ResumableSampler(len(self.train_set), c.batch_size, c.seed, self.dist.rank, self.dist.world)
         if self.sampler.batches_per_epoch < 1:
             raise DataError(f"{c.data}: {len(self.train_set)} training pairs are fewer than one batch of {c.batch_size} per process")
         steps_per_epoch = self.sampler.batches_per_epoch
         total = c.steps or int(math.ceil((c.epochs or 1.0) * steps_per_epoch))
-        normal_fraction = c.normal_fraction if model.config.normal_branch else 0.0
+        normal_fraction = c.normal_fraction if c.model.normal_branch else 0.0
         self.schedule = Schedule.build(total, steps_per_epoch, c.lr, normal_fraction, c.milestones, c.lr_factors)
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=c.lr, betas=c.betas)
         self.scaler = torch.amp.GradScaler("cuda") if self.precision == "fp16" else None
-        self.loss_fn = NINetLoss(LossWeights(**{"max_disp": float(c.max_disp), **c.loss}))
+        self.loss_fn = NINetLoss(LossWeights(**{"max_disp": float(c.model.max_disp), **c.loss}))
         self.step, self.skipped, self.bad_in_a_row, self.best_epe = 0, 0, 0, None
         self.last_val: dict[str, Any] | None = None
         if self.resume:
@@ -133,38 +138,6 @@ class Trainer:
                 device_ids=[self.device.index] if self.device.type == "cuda" else None,
                 find_unused_parameters=self.schedule.normal_steps > 0,
             )
-
-    def _open_train(self):
-        from ninet.data.spec import open_dataset
-
-        c = self.config
-        dataset = open_dataset(c.data, split="train", transform=Augment(crop=c.crop), seed=c.seed)
-        if len(dataset) == 0:
-            raise DataError(f"{c.data}: no training pairs with ground truth")
-        raw = dataset.datasets[0] if hasattr(dataset, "datasets") else dataset
-        arrays = raw.load_arrays(0)
-        h, w = arrays["left"].shape[:2]
-        if c.crop[0] > h or c.crop[1] > w:
-            raise DataError(f"{c.data}: --crop {c.crop[0]}x{c.crop[1]} is larger than its images ({h}x{w})")
-        return dataset
-
-    def _open_val(self):
-        from ninet.data.spec import open_dataset
-        from ninet.data.synth_dataset import SyntheticDataset
-
-        c = self.config
-        if c.val:
-            dataset = open_dataset(c.val, split="val")
-        elif c.data.startswith("synth"):
-            dataset = SyntheticDataset(c.val_count, *c.crop, validation=True)
-        else:
-            try:
-                dataset = open_dataset(c.data, split="val")
-            except DataError:
-                dataset = SyntheticDataset(c.val_count, *c.crop, validation=True)
-            if len(dataset) == 0:
-                dataset = SyntheticDataset(c.val_count, *c.crop, validation=True)
-        return Subset(dataset, range(min(len(dataset), c.val_count)))
 
     # ----------------------------------------------------------------------------- state
     def _state(self) -> dict[str, Any]:
@@ -194,10 +167,17 @@ class Trainer:
         if self.scaler is not None and state.get("scaler"):
             self.scaler.load_state_dict(state["scaler"])
         self.step, self.skipped, self.bad_in_a_row = state["step"], state["skipped"], state["bad_in_a_row"]
+        if self.step > self.schedule.total_steps:
+            raise ConfigError(f"{self.run.path}: the run is already at step {self.step}, past a length of"
+                              f" {self.schedule.total_steps} steps (a length counts all steps, not steps to add;"
+                              f" give more than {self.step} to continue it)")  # fmt: skip
         self.best_epe, self.last_val = state["best_epe"], state["last_val"]
         torch.set_rng_state(state["torch_rng"])
-        self.run.truncate_after(self.step)
         self._committed = self.step
+
+    def _train_metadata(self) -> dict[str, Any]:
+        """The run's settings for a checkpoint's metadata, less the model (the checkpoint's own ``config``)."""
+        return {k: v for k, v in self.config.to_dict().items() if k != "model"}
 
     def _checkpoint(self) -> None:
         """Rank 0 writes (weights, training state, then the manifest: :class:`CheckpointStore`) between two barriers."""
@@ -206,7 +186,7 @@ class Trainer:
         self._committed = self.step
         dist_utils.barrier(self.dist)
         if self.dist.is_main:
-            info = {"step": self.step, "total_steps": self.schedule.total_steps, "train": self.config.to_dict()}
+            info = {"step": self.step, "total_steps": self.schedule.total_steps, "train": self._train_metadata()}
             self.store.commit(
                 self.step,
                 lambda path: save_checkpoint(path, self.model, metrics=self.last_val or {}, **info),
@@ -222,8 +202,8 @@ class Trainer:
         """Train to ``schedule.total_steps``; returns how it ended (never exits the process)."""
         c, s = self.config, self.schedule
         if self.dist.is_main and not self.resume:
-            self.config.save(self.run.file(CONFIG), model=self.model.config.to_dict(), precision=self.precision,
-                             device=str(self.device), world_size=self.dist.world, total_steps=s.total_steps)  # fmt: skip
+            self.config.save(self.run.file(CONFIG), precision=self.precision, device=str(self.device),
+                             world_size=self.dist.world, total_steps=s.total_steps)  # fmt: skip
         previous = {}
         if self.handle_signals and threading.current_thread() is threading.main_thread():
             previous = {sig: signal.signal(sig, self._request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
@@ -235,20 +215,24 @@ class Trainer:
         loader = DataLoader(EpochIndexed(self.train_set), batch_size=c.batch_size, sampler=self.sampler, num_workers=c.workers,
                             collate_fn=collate, persistent_workers=False, pin_memory=self.device.type == "cuda",
                             worker_init_fn=_worker_ignores_stop_signals if c.workers > 0 else None)  # fmt: skip
-        status, message = "completed", ""
+        status, message, failed = "completed", "", True
         try:
             try:
                 self._loop(loader)
             except RuntimeError as exc:
                 self._raise_lost_peer(exc, f"at step {self.step + 1}")
             status, message = self._ending
+            failed = False
         finally:
             del loader
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
-            if self.dist.is_main:
-                self.run.plot_curves()
-            self.run.close()
+            # a fresh single-process run that failed before its first checkpoint leaves no folder behind
+            worthless = failed and not self.resume and not self.dist.enabled and self._committed is None
+            if not (worthless and self.run.discard()):
+                if self.dist.is_main:
+                    self.run.plot_curves()
+                self.run.close()
         return TrainResult(self.run.path, status, self.step, s.total_steps, self.skipped, self.best_epe, self.last_val, message, info)
 
     def _raise_lost_peer(self, exc: RuntimeError, when: str) -> None:
@@ -279,6 +263,7 @@ class Trainer:
                            f" {self.step + 1}; none reached the weights; last good checkpoint: {kept}")  # fmt: skip
                 break
             self.step += 1
+            self.events.advanced(self.step)
             if row is not None and (self.step % c.log_every == 0 or self.step == s.total_steps):
                 elapsed = time.perf_counter() - window_start
                 row["samples_per_s"] = window_samples / max(elapsed, 1e-9)
@@ -333,7 +318,7 @@ class Trainer:
         else:
             self.optimizer.step()
         self.bad_in_a_row = 0
-        valid = batch.valid & (batch.disparity < c.max_disp)
+        valid = batch.valid & (batch.disparity < c.model.max_disp)
         loss = float(dist_utils.mean_across(terms.total.detach(), self.dist))
         return {"step": self.step + 1, "epoch": s.epoch(self.step), "phase": phase, "loss": loss,
                 "epe": _batch_epe(output.disparity, batch.disparity, valid), "lr": lr, "skipped": self.skipped,
@@ -364,7 +349,7 @@ class Trainer:
                     out = self.model(left, right)
                     disparity = out.disparity.float()
                     target, valid = sample.disparity[None].to(self.device), sample.valid[None].to(self.device)
-                    valid = valid & (target < self.config.max_disp)
+                    valid = valid & (target < self.config.model.max_disp)
                     accumulator.update(disparity, target, valid)
                     if i == 0:
                         self._save_prediction(sample, out, disparity)
@@ -375,7 +360,7 @@ class Trainer:
             self.events.validated(row)
             if row["epe"] is not None and (self.best_epe is None or row["epe"] < self.best_epe):
                 self.best_epe = row["epe"]
-                save_checkpoint(self.run.file(BEST), self.model, metrics=row, step=self.step, train=self.config.to_dict())
+                save_checkpoint(self.run.file(BEST), self.model, metrics=row, step=self.step, train=self._train_metadata())
         dist_utils.barrier(self.dist)
 
     def _save_prediction(self, sample, out, disparity: torch.Tensor) -> None:
@@ -383,13 +368,4 @@ class Trainer:
         pred = disparity[0, 0].cpu().numpy()
         target, valid = sample.disparity[0].numpy(), sample.valid[0].numpy()
         normals = out.normals[0].float().permute(1, 2, 0).cpu().numpy() if out.normals is not None else None
-        self.run.save_prediction(left, pred, normals, abs(pred - target), valid, float(self.config.max_disp))
-
-
-def train(config: TrainConfig, **kwargs: Any) -> TrainResult:
-    """Build a :class:`Trainer` and run it."""
-    trainer = Trainer(config, **kwargs)
-    try:
-        return trainer.fit()
-    finally:
-        dist_utils.shutdown(trainer.dist)
+        self.run.save_prediction(left, pred, normals, abs(pred - target), valid, float(self.config.model.max_disp))

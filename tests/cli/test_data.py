@@ -39,12 +39,12 @@ def test_kitti_report_names_frames_without_ground_truth(capsys, fixtures):
 def test_table_output(capsys, fixtures):
     assert main(["data", "check", f"sceneflow:{fixtures / 'flyingthings3d'}"]) == 0
     out = capsys.readouterr().out
-    assert "sceneflow" in out and "960x540" in out and "2 pairs, 2 with disparity" in out
+    assert "sceneflow" in out and "960×540 (2)" in out and "2 pairs, 2 with disparity" in out
 
 
 def test_synth_writes_what_sceneflow_reads_back(capsys, tmp_path):
     from ninet.data.sceneflow import sceneflow
-    from ninet.data.synthetic import SynthConfig, render_scene
+    from ninet.data.synth.scene import SynthConfig, render_scene
 
     out = tmp_path / "synth"
     assert main(["synth", str(out), "--count", "3", "--size", "64x96", "--seed", "11"]) == 0
@@ -84,3 +84,56 @@ def test_pseudo_normals_command(capsys, fixtures, tmp_path):
     assert main(["pseudo-normals", f"kitti2012:{fixtures / 'kitti2012'}", "-o", str(tmp_path)]) == 0
     assert len(list((tmp_path / "kitti2012").glob("*.npz"))) == 2
     assert f"@normals={tmp_path}" in capsys.readouterr().out
+
+
+def _tree(folder):
+    """Every file under ``folder`` with its bytes: what a refused command must leave alone."""
+    return {p.relative_to(folder): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def _one_line(capsys, fragment):
+    err = capsys.readouterr().err
+    assert fragment in err and len(err.strip().splitlines()) == 1, err
+    assert "Traceback" not in err
+
+
+def test_data_check_negative_samples_is_one_line(capsys):
+    assert main(["data", "check", "synth", "--samples", "-3"]) == 2
+    _one_line(capsys, "--samples")
+
+
+def test_synth_refuses_a_folder_with_scenes_and_keeps_them(capsys, tmp_path):
+    out = tmp_path / "s"
+    assert main(["synth", str(out), "--count", "3", "--size", "32x48"]) == 0
+    before = _tree(out)
+    capsys.readouterr()
+    assert main(["synth", str(out), "--count", "1", "--size", "32x48", "--seed", "5"]) == 2
+    _one_line(capsys, "--overwrite")
+    assert _tree(out) == before
+
+
+def test_synth_overwrite_replaces_the_run_whole(capsys, tmp_path):
+    out = tmp_path / "s"
+    assert main(["synth", str(out), "--count", "3", "--size", "32x48"]) == 0
+    assert main(["synth", str(out), "--count", "1", "--size", "32x48", "--seed", "5", "--overwrite"]) == 0
+    assert json.loads((out / "synth.json").read_text())["count"] == 1
+    lefts = sorted((out / "frames_cleanpass").rglob("left/*.png"))
+    assert [p.name for p in lefts] == ["0000.png"]  # scenes 1 and 2 of the old run are gone
+
+
+@pytest.mark.parametrize("size, fragment", [("100000x100000", "Mpx"), ("8000x8000", "Mpx")])
+def test_synth_refuses_huge_sizes_before_rendering(capsys, tmp_path, size, fragment):
+    out = tmp_path / "s"
+    assert main(["synth", str(out), "--size", size]) == 2
+    _one_line(capsys, fragment)
+    assert not out.exists()
+
+
+def test_synth_into_a_file_is_one_line(capsys, tmp_path):
+    target = tmp_path / "file.txt"
+    target.write_text("keep")
+    assert main(["synth", str(target), "--count", "1", "--size", "32x48"]) == 2
+    _one_line(capsys, "not a folder")
+    assert target.read_text() == "keep"
+    assert main(["synth", str(target / "sub"), "--count", "1", "--size", "32x48"]) == 2
+    _one_line(capsys, "is a file")

@@ -26,3 +26,27 @@ def test_demo_runs_the_whole_chain(tmp_path, capsys):
     cloud = o3d.io.read_point_cloud(str(out / "cloud.ply"))
     points = np.asarray(cloud.points)
     assert len(points) == result["cloud"]["points"] and np.isfinite(points).all() and cloud.has_normals()
+
+
+@pytest.mark.parametrize("option, value, fragment", [
+    ("--precision", "fp8", "'fp8' is not one of"),
+    ("--device", "tpu", "'tpu' is not auto, cpu, cuda"),
+])  # fmt: skip
+def test_bad_options_write_nothing(tmp_path, capsys, option, value, fragment):
+    out = tmp_path / "demo"
+    assert main(["demo", "-o", str(out), option, value]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and fragment in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_the_library_refuses_before_writing(tmp_path):
+    from ninet.demo import run_demo
+    from ninet.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="--precision fp8"):
+        run_demo(tmp_path / "demo", precision="fp8")  # was: NaN files and "the point cloud is empty"
+    assert not (tmp_path / "demo").exists()
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(ninet.DataError, match="exists and is not a folder"):
+        run_demo(tmp_path / "file")

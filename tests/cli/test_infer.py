@@ -1,3 +1,6 @@
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -73,3 +76,119 @@ def test_variant_mismatch(tmp_path, tiny_checkpoint, capsys):
     code = main(["infer", str(tmp_path / "in/left/a.png"), str(tmp_path / "in/right/a.png"), "-o", str(tmp_path / "o"),
                  "--checkpoint", str(tiny_checkpoint), "--variant", "baseline"])  # fmt: skip
     assert code == 2 and "holds variant 'arl-ndp'" in capsys.readouterr().err
+
+
+# -- issue 14: every refusal is one line, exit 2, before anything is computed or written ------------
+
+
+def snapshot(folder):
+    """Every file under ``folder`` with its bytes, and every sub-folder: what a refused run must not change."""
+    if not folder.exists():
+        return None
+    return {str(p.relative_to(folder)): (p.read_bytes() if p.is_file() else "dir") for p in sorted(folder.rglob("*"))}
+
+
+def refused(capsys, args, fragment, out):
+    """Run ``ninet ARGS``; assert exit 2, one stderr line holding ``fragment``, no traceback, ``out`` unchanged."""
+    before = snapshot(out)
+    code = main(args)
+    err = capsys.readouterr().err
+    assert code == 2, (args, code, err)
+    assert len(err.strip().splitlines()) == 1 and fragment in err and "Traceback" not in err, (args, err)
+    assert snapshot(out) == before, args
+    return err
+
+
+@pytest.fixture()
+def pair(tmp_path):
+    _pair(tmp_path / "in", "a")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    return tmp_path / "in/left/a.png", tmp_path / "in/right/a.png", out
+
+
+@pytest.mark.parametrize("option, value, fragment", [
+    ("--precision", "fp8", "'fp8' is not one of"),
+    ("--precision", "xyz", "'xyz' is not one of"),
+    ("--device", "tpu", "'tpu' is not auto, cpu, cuda"),
+    ("--max-disp", "-5", "--max-disp -5"),
+    ("--max-disp", "0", "must be a positive number"),
+    ("--tile", "10x10", "--tile 10x10"),
+    ("--tile", "big", "expected auto, off or HxW"),
+])  # fmt: skip
+def test_bad_options_are_refused_before_the_network_runs(pair, tiny_checkpoint, capsys, option, value, fragment):
+    left, right, out = pair
+    args = ["infer", str(left), str(right), "-o", str(out), "--checkpoint", str(tiny_checkpoint), option, value]
+    refused(capsys, args, fragment, out)
+
+
+def test_cuda_without_cuda_is_one_line(pair, tiny_checkpoint, capsys):
+    if __import__("torch").cuda.is_available():
+        pytest.skip("a GPU is present")
+    left, right, out = pair
+    refused(capsys, ["infer", str(left), str(right), "-o", str(out), "--checkpoint", str(tiny_checkpoint), "--device", "cuda"],
+            "--device cuda: no CUDA device", out)  # fmt: skip
+
+
+def test_the_library_refuses_unknown_names_too(tiny_checkpoint):
+    from ninet.errors import ConfigError
+    from ninet.predict import open_predictor
+
+    for options, match in (({"precision": "fp8"}, "--precision fp8"), ({"device": "tpu"}, "--device tpu"),
+                           ({"max_disp": -5}, "--max-disp -5"), ({"tile": "1x1"}, "--tile 1x1")):  # fmt: skip
+        with pytest.raises(ConfigError, match=match):
+            open_predictor("network", tiny_checkpoint, **options)
+
+
+def test_outputs_are_checked_before_computing(pair, tiny_checkpoint, capsys, tmp_path, monkeypatch):
+    from ninet.predict import network
+
+    left, right, out = pair
+    ran = []
+    monkeypatch.setattr(network.NetworkPredictor, "_predict_whole", lambda *a: ran.append(1))
+    a_file = tmp_path / "result.bin"
+    a_file.write_bytes(b"keep")
+    base = ["infer", str(left), str(right), "--checkpoint", str(tiny_checkpoint)]
+    refused(capsys, [*base, "-o", str(a_file)], "result.bin: exists and is not a folder", out)
+    assert a_file.read_bytes() == b"keep"
+    refused(capsys, [*base, "-o", str(a_file / "sub")], "result.bin is a file", out)
+    if sys.platform.startswith("linux") and Path("/sys").is_dir():  # nobody, root included, may create files in /sys
+        refused(capsys, [*base, "-o", "/sys/ninet-test-out/x"], "cannot write the outputs here", out)
+    assert not ran  # the network never ran
+
+
+def test_positional_pair_and_globs_together_are_refused(pair, tiny_checkpoint, capsys, tmp_path):
+    left, right, out = pair
+    args = ["infer", str(left), str(right), "--left", str(tmp_path / "in/left/*.png"), "--right", str(tmp_path / "in/right/*.png"),
+            "-o", str(out), "--checkpoint", str(tiny_checkpoint)]  # fmt: skip
+    refused(capsys, args, "not both", out)
+
+
+def test_a_bad_pair_in_a_batch_does_not_stop_the_others(tmp_path, tiny_checkpoint, capsys):
+    for i in range(3):
+        _pair(tmp_path / "in", f"f{i}", seed=i)
+    (tmp_path / "in/left/f1.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"\x00" * 40)  # a corrupt PNG
+    out = tmp_path / "out"
+    code = main(["infer", str(tmp_path / "in/left"), str(tmp_path / "in/right"), "-o", str(out), "--checkpoint", str(tiny_checkpoint)])
+    captured = capsys.readouterr()
+    assert code == 2
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 2 and "f1.png" in lines[0] and "1 of 3 pairs failed" in lines[1], lines
+    assert "Traceback" not in captured.err
+    assert {p.name for p in out.iterdir()} == {"f0", "f2"} and np.load(out / "f2/disp.npy").shape == (37, 70)
+    assert "2 pairs at 70×37" in captured.out
+
+
+def test_a_pair_too_large_for_the_memory_is_tiled_or_refused(pair, tiny_checkpoint, capsys, monkeypatch):
+    from ninet.predict import memory
+
+    left, right, out = pair
+    base = ["infer", str(left), str(right), "-o", str(out), "--checkpoint", str(tiny_checkpoint)]
+    monkeypatch.setattr(memory, "_meminfo_available", lambda: 1e6)  # 1 MB: not even the smallest tile fits
+    err = refused(capsys, base, "70×37: the pair needs ≈", out)
+    assert "downscale both views by" in err and "1 MB is available" in err
+    refused(capsys, [*base, "--tile", "off"], "ninet infer --tile auto", out)
+    monkeypatch.setattr(memory, "_meminfo_available", lambda: None)  # unreadable: no guard
+    assert main([*base, "--tile", "64x64"]) == 0
+    assert "note: 70×37 needs ≈" in capsys.readouterr().err and np.load(out / "disp.npy").shape == (37, 70)

@@ -11,6 +11,7 @@ import ninet_cli.main
 from ninet.data.normals import normals_from_disparity_np
 from ninet.errors import NinetError
 from ninet.io.pfm import write_pfm
+from ninet.io.prediction import Prediction, write_prediction
 from ninet_cli._util import err_console
 from ninet_cli.pointcloud import pointcloud_command
 
@@ -57,6 +58,51 @@ def test_hand_computed_2x2_with_explicit_intrinsics(tmp_path, capsys):
     # Z = fx·B / d = 10 / d; X = (x − 0.5)·Z/100; Y = (y − 0.5)·Z/50
     np.testing.assert_allclose(points, [[-0.005, -0.01, 1.0], [0.0025, -0.005, 0.5], [-0.01, 0.02, 2.0]], atol=1e-7)
     assert len(colors) == 0 and len(normals) == 3 and np.isfinite(normals).all()
+
+
+HAND_CAMERA = ["--fx", 100, "--fy", 50, "--cx", 0.5, "--cy", 0.5, "--baseline", 0.1]
+HAND_CAMERA += ["--no-edge-filter", "--no-outliers"]
+#: the hand-computed cloud of test_hand_computed_2x2_with_explicit_intrinsics
+HAND_POINTS = [[-0.005, -0.01, 1.0], [0.0025, -0.005, 0.5], [-0.01, 0.02, 2.0]]
+
+
+def test_pred_folder_of_ninet_infer(tmp_path, capsys):
+    disparity = np.array([[10.0, 20.0], [5.0, np.nan]], dtype=np.float32)
+    confidence = np.array([[0.9, 0.2], [0.8, 0.9]], dtype=np.float32)
+    normals = np.tile(np.float32([0.0, 0.0, 1.0]), (2, 2, 1))  # fronto-parallel in disparity space
+    folder = tmp_path / "out"
+    write_prediction(folder, Prediction(disparity, normals, confidence, seconds=0.1))
+    out = tmp_path / "cloud.ply"
+    assert run(["--pred", folder, *HAND_CAMERA, "--min-confidence", 0.5, "-o", out]) == 0
+    printed = capsys.readouterr().out
+    assert "wrote 2 points" in printed and "normals network" in printed and "confidence 1" in printed
+    points, _, normals_back = _read(out)
+    np.testing.assert_allclose(points, [HAND_POINTS[0], HAND_POINTS[2]], atol=1e-7)  # (1, 0) has confidence 0.2
+    # n_cam = normalise(0, 0, −D) for n_d = (0, 0, 1): facing the camera
+    np.testing.assert_allclose(normals_back, [[0, 0, -1], [0, 0, -1]], atol=1e-7)
+
+    write_prediction(folder := tmp_path / "bare", Prediction(disparity, None, None, seconds=0.1))
+    assert run(["--pred", folder, *HAND_CAMERA, "-o", out]) == 0
+    assert "wrote 3 points" in capsys.readouterr().out
+    np.testing.assert_allclose(_read(out)[0], HAND_POINTS, atol=1e-7)
+    assert run(["--pred", folder, *HAND_CAMERA, "--min-confidence", 0.5, "-o", out]) == 2
+    _one_line_error(capsys, "--min-confidence needs --confidence", "confidence.npy")
+
+
+def test_pred_and_disp_are_alternatives(tmp_path, capsys):
+    disp, camera = _inputs(tmp_path)
+    write_prediction(tmp_path / "out", Prediction(np.full((4, 6), 10.0, np.float32), None, None, seconds=0.0))
+    for extra in (["--disp", disp], ["--normals", tmp_path / "n.npy"], ["--confidence", tmp_path / "c.npy"]):
+        assert run(["--pred", tmp_path / "out", *extra, *camera, "-o", tmp_path / "c.ply"]) == 2
+        _one_line_error(capsys, "--pred", "not both")
+    assert run([*camera, "-o", tmp_path / "c.ply"]) == 2
+    _one_line_error(capsys, "give --disp", "or --pred")
+    assert run(["--pred", tmp_path / "nope", *camera, "-o", tmp_path / "c.ply"]) == 2
+    _one_line_error(capsys, str(tmp_path / "nope"), "no such prediction folder")
+    np.save(tmp_path / "out/normals.npy", np.zeros((4, 6), np.float32))
+    assert run(["--pred", tmp_path / "out", *camera, "-o", tmp_path / "c.ply"]) == 2
+    _one_line_error(capsys, str(tmp_path / "out/normals.npy"), "normals array (H, W, 3), got shape (4, 6)")
+    assert not (tmp_path / "c.ply").exists()
 
 
 def _kitti_scene(shape=(375, 1242)):
@@ -142,19 +188,19 @@ def test_size_mismatch_is_one_line_naming_both_files(tmp_path, capsys):
     out = tmp_path / "cloud.ply"
     out.write_text("an older cloud")
     assert run(["--disp", disp, *camera, "--image", image, "-o", out]) == 2
-    _one_line_error(capsys, f"{disp}: 4×6 but the image {image} is 5×6")
+    _one_line_error(capsys, f"{disp}: 6×4 but the image {image} is 6×5")
     assert out.read_text() == "an older cloud" and sorted(os.listdir(tmp_path)) == ["cloud.ply", "disp.npy", "left.png"]
     normals = tmp_path / "n.npy"
     np.save(normals, np.zeros((4, 6, 2)))
     assert run(["--disp", disp, *camera, "--normals", normals, "-o", out]) == 2
-    _one_line_error(capsys, str(normals), "expected a (H, W, 3) normals array, got shape (4, 6, 2)")
+    _one_line_error(capsys, str(normals), "normals array (H, W, 3), got shape (4, 6, 2)")
 
 
 def test_eth3d_size_must_match_the_calibration(fixtures, tmp_path, capsys):
     calib = min(glob.glob(str(fixtures / "eth3d_calib/two_view_training/*/calib.txt")))
     disp, _ = _inputs(tmp_path, (375, 1242))
     assert run(["--disp", disp, "--calib", calib, "-o", tmp_path / "c.ply"]) == 2
-    _one_line_error(capsys, f"{disp}: 375×1242 but {calib} is for 489×942 images")
+    _one_line_error(capsys, f"{disp}: 1242×375 but {calib} is for 942×489 images (W×H)")
 
 
 def test_missing_and_unreadable_files(tmp_path, capsys):
@@ -203,3 +249,116 @@ def test_registered_in_ninet_main(tmp_path, capsys):
     assert "wrote 24 points" in capsys.readouterr().out and out.exists()
     assert ninet_cli.main.main(["pointcloud", "--disp", str(tmp_path / "nope.npy"), *map(str, camera)]) == 2
     _one_line_error(capsys, "nope.npy", "no such file")
+
+
+# -- issue 14: every output and the camera are checked before any work; one line, nothing written --
+
+#: P2 and P3 of KITTI object 000000: cx = 604.0814, cy = 180.5066 px, for 1242×375 images
+KITTI_TEXT = (
+    "P2: 707.0493 0 604.0814 45.75831 0 707.0493 180.5066 -0.3454157 0 0 1 0.004981016\n"
+    "P3: 707.0493 0 604.0814 -334.1081 0 707.0493 180.5066 2.33066 0 0 1 0.003201153\n"
+)
+
+
+def _files(folder) -> dict:
+    """Every file under ``folder`` → its bytes (a folder → None): what a refused command must leave as it was."""
+    return {
+        str(path.relative_to(folder)): None if path.is_dir() else path.read_bytes() for path in sorted(folder.rglob("*"))
+    }
+
+
+def _refused(capsys, tmp_path, argv, *words) -> str:
+    """``ninet pointcloud ARGV`` exits 2 with one stderr line holding ``words``, and no file changes under tmp_path."""
+    before = _files(tmp_path)
+    assert ninet_cli.main.main(["pointcloud", *map(str, argv)]) == 2
+    line = _one_line_error(capsys, *words)
+    assert _files(tmp_path) == before
+    return line
+
+
+def test_bad_render_path_is_refused_before_any_work(tmp_path, capsys):
+    disp, camera = _inputs(tmp_path)
+    old = tmp_path / "cloud.ply"
+    old.write_bytes(b"an older cloud")
+    argv = ["--disp", disp, *camera, "-o", old]
+    (tmp_path / "a_file").write_text("not a folder")
+    (tmp_path / "folder.png").mkdir()
+    cases = [
+        (tmp_path / "preview.jpg", "unsupported preview extension '.jpg'; supported: .png"),
+        (tmp_path / "preview", "unsupported preview extension (none); supported: .png"),
+        (tmp_path / "folder.png", "is a folder"),
+        (tmp_path / "a_file" / "p.png", f"cannot write: {tmp_path / 'a_file'} is a file, not a folder"),
+        (tmp_path / "a_file" / "deeper" / "p.png", f"{tmp_path / 'a_file'} is a file, not a folder"),
+    ]
+    for render, problem in cases:
+        line = _refused(capsys, tmp_path, [*argv, "--render", render], problem)
+        assert line.startswith(f"error: {render}: ")
+    # checked before the disparity is even read: the missing input is not what is reported
+    _refused(capsys, tmp_path, ["--disp", tmp_path / "nope.npy", *camera, "--render", tmp_path / "p.jpg"], "p.jpg")
+    # a folder that does not exist yet is fine: it is created, as -o's is
+    assert ninet_cli.main.main(["pointcloud", *map(str, argv), "--render", str(tmp_path / "new" / "p.png")]) == 0
+    assert (tmp_path / "new" / "p.png").is_file() and old.read_bytes() != b"an older cloud"
+
+
+def test_bad_cloud_path_is_refused_before_any_work(tmp_path, capsys):
+    disp, camera = _inputs(tmp_path)
+    (tmp_path / "a_file").write_text("not a folder")
+    (tmp_path / "cloud.ply").mkdir()
+    for out, problem in [
+        (tmp_path / "cloud.ply", "is a folder, expected the name of a point-cloud file"),
+        (tmp_path / "a_file" / "c.ply", "is a file, not a folder"),
+        (tmp_path / "c.xyz", "unsupported point-cloud extension '.xyz'; supported: .ply, .pcd"),
+    ]:
+        line = _refused(capsys, tmp_path, ["--disp", disp, *camera, "-o", out, "--render", tmp_path / "p.png"], problem)
+        assert line.startswith(f"error: {out}: ")
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root may write into a read-only folder")
+def test_unwritable_output_folder_is_refused(tmp_path, capsys):
+    disp, camera = _inputs(tmp_path)
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o555)
+    try:
+        for option in ("-o", "--render"):
+            path = locked / ("c.ply" if option == "-o" else "p.png")
+            _refused(capsys, tmp_path, ["--disp", disp, *camera, option, path], str(path), f"{locked} is not writable")
+    finally:
+        locked.chmod(0o755)
+
+
+def test_calibration_and_values_are_not_mixed(tmp_path, capsys):
+    calib, out = tmp_path / "calib.txt", tmp_path / "c.ply"
+    calib.write_text(KITTI_TEXT)
+    disp, _ = _inputs(tmp_path, (375, 1242))
+    argv = ["--disp", disp, "--calib", calib, "-o", out]
+    _refused(capsys, tmp_path, [*argv, "--fx", 700], f"error: {calib}: give the camera either", "(got --calib and --fx)")
+    _refused(capsys, tmp_path, [*argv, "--cx", 3, "--baseline", 0.5], "not both (got --calib and --cx --baseline)")
+    assert ninet_cli.main.main(["pointcloud", *map(str, argv)]) == 0 and out.is_file()
+
+
+def test_principal_point_outside_the_image(tmp_path, capsys):
+    calib, out = tmp_path / "calib.txt", tmp_path / "c.ply"
+    calib.write_text(KITTI_TEXT)
+    disp, _ = _inputs(tmp_path)  # 6×4: KITTI's (604.081, 180.507) is far outside
+    outside = f"error: {calib}: principal point (604.081, 180.507) px lies outside the 6×4 (W×H) disparity {disp}"
+    _refused(capsys, tmp_path, ["--disp", disp, "--calib", calib, "-o", out], outside)
+    camera = ["--fx", 100, "--cx", 6, "--cy", 2, "--baseline", 0.1, "-o", out]
+    _refused(capsys, tmp_path, ["--disp", disp, *camera], "--cx/--cy: principal point (6, 2) px lies outside the 6×4")
+    # on the image up to the outer edges of the border pixels: x in [−0.5, 5.5], y in [−0.5, 3.5]
+    edge = ["--fx", 100, "--cx", 5.5, "--cy", -0.5, "--baseline", 0.1, "-o", tmp_path / "c.ply"]
+    assert ninet_cli.main.main(["pointcloud", "--disp", str(disp), *map(str, edge)]) == 0
+
+
+def test_importing_the_command_loads_no_library(tmp_path):
+    """`ninet --help` imports every command module: this one must not pull NumPy, OpenCV, Open3D or ninet's library."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; import ninet_cli._util; before = set(sys.modules); import ninet_cli.pointcloud; "
+        "print(' '.join(sorted(set(sys.modules) - before)))"
+    )
+    new = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    heavy = ("numpy", "cv2", "open3d", "torch", "ninet.io", "ninet.viz", "ninet.pointcloud", "ninet.geometry")
+    assert [name for name in new if name.startswith(heavy)] == []

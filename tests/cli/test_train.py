@@ -23,7 +23,8 @@ def test_train_writes_a_run(tmp_path, capsys):
         (["train", "--data", "synth:4@64x128", "--crop", "128x256", "--steps", "1"], "larger than its images"),
         (["train", "--data", "sceneflow:/no/such/folder", "--steps", "1"], "/no/such/folder: not a folder"),
         (["train", "--crop", "100x200"], "multiples of 64"),
-        (["train", "--precision", "fp8"], "--precision must be one of"),
+        (["train", "--precision", "fp8"], "'--precision': 'fp8' is not one of auto, fp32, bf16, fp16"),
+        (["train", "--device", "tpu"], "'--device': 'tpu' is not auto, cpu, cuda or cuda:N"),
         (["train", "--preset", "imagenet"], "unknown preset"),
     ],
 )

@@ -5,6 +5,7 @@ import torch
 from ninet.data.normals import (
     downsample_disparity,
     gradient_kernels,
+    kernel_gain,
     normal_pyramid,
     normals_from_disparity,
     normals_from_disparity_np,
@@ -170,3 +171,39 @@ def test_kernels_are_true_derivatives():
     xs = torch.tensor([-1.0, 0.0, 1.0], dtype=torch.float64)
     assert (k[0, 0] * xs).sum().item() == pytest.approx(1.0)  # response to d = x
     assert (k[1, 0] * xs.view(3, 1)).sum().item() == pytest.approx(1.0)  # response to d = y
+
+
+# ------------------------------------------------------------------ the kernel the network learns (issue 16)
+
+
+@pytest.mark.parametrize("a, b, c", PLANES[:2])
+def test_plane_targets_follow_the_kernel_the_model_declares(a, b, c):
+    """A plane d = a·x + b·y + c: the training target is (−32a, −32b, 1)/‖·‖ for the authors' kernel
+    (the default) and (−a, −b, 1)/‖·‖ for the normalised one, at every scale."""
+    from ninet.config import NINetConfig
+    from ninet.data.pyramid import targets_at_scale
+
+    d = plane(a, b, c, h=64, w=96)
+    normals, ok = normals_from_disparity(d)  # a sample's normals: true derivative
+    valid = torch.ones_like(ok)
+    for normalised, expected in ((False, unit([-32 * a, -32 * b, 1.0])), (True, unit([-a, -b, 1.0]))):
+        gain = NINetConfig(normal_gt_normalised_kernel=normalised).normal_gain
+        for s in (0, 2):
+            t = targets_at_scale(d, valid, normals, ok, None, s, 1e6, normal_gain=gain)
+            inner = t["normals"][0][:, t["normal_valid"][0, 0]]
+            assert inner.shape[1] > 0 and (inner - torch.tensor(expected).view(3, 1)).abs().max() < 1e-5
+    # the default kernel's target is the authors' kernel applied to the disparity itself
+    t = targets_at_scale(d, valid, normals, ok, None, 0, 1e6, normal_gain=NINetConfig().normal_gain)
+    direct, _ = normals_from_disparity(d, kernel="scharr", normalised=False)
+    torch.testing.assert_close(t["normals"][..., 1:-1, 1:-1], direct[..., 1:-1, 1:-1])
+
+
+def test_kernel_gains():
+    from ninet.config import AUTHORS_KERNEL_GAIN
+
+    assert kernel_gain("scharr", normalised=False) == AUTHORS_KERNEL_GAIN == 32.0
+    assert kernel_gain("sobel", normalised=False) == 8.0 and kernel_gain("scharr") == 1.0
+    k = gradient_kernels("scharr", normalised=False)
+    assert (gradient_kernels("scharr") * AUTHORS_KERNEL_GAIN - k).abs().max() == 0
+    with pytest.raises(ConfigError, match="prewitt"):
+        kernel_gain("prewitt")

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from ninet.data.kitti import kitti
-from ninet.data.pseudo_normals import WEIGHT_ERROR, WEIGHT_REST, WEIGHT_SPARSE, compute_pseudo_normals, fuse_pseudo_normals
+from ninet.data.pseudo_normals import WEIGHT_ERROR, WEIGHT_REST, WEIGHT_SPARSE, fuse_pseudo_normals
 
 
 def plane(a, b, c, h=12, w=16):
@@ -33,20 +33,6 @@ def test_fusion_by_hand():
     assert w[4, 5] == WEIGHT_SPARSE and w[2, 3] == WEIGHT_ERROR and w[9, 10] == WEIGHT_REST
     close = fuse_pseudo_normals(sparse + 0.5, np.where(valid, sparse, 0), valid)
     assert not close["error_index"].any() and close["normal_weight"][2, 3] == WEIGHT_REST
-
-
-def test_cache_is_picked_up_by_the_kitti_dataset(fixtures, tmp_path):
-    root = fixtures / "kitti2015"
-    data = kitti(root, "kitti2015", "training")
-    written = compute_pseudo_normals(kitti(root, "kitti2015", "training"), tmp_path, "sgbm")
-    assert len(written) == 3 and all(p.parent == tmp_path / "kitti2015" for p in written)
-    cached = kitti(root, "kitti2015", "training", normals_dir=tmp_path)[0]
-    plain = data[0]
-    assert cached.normal_valid.float().mean() > 0.9 > plain.normal_valid.float().mean()  # dense vs sparse-only
-    assert set(np.unique(cached.normal_weight.numpy())) <= {0.0, WEIGHT_REST, WEIGHT_ERROR, WEIGHT_SPARSE}
-    assert (cached.normal_weight == WEIGHT_SPARSE).any()
-    norms = cached.normals.norm(dim=0)[cached.normal_valid[0]]
-    assert float((norms - 1).abs().max()) < 2e-3  # float16 cache
 
 
 def test_bad_cache_is_one_clear_error(fixtures, tmp_path):

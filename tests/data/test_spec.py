@@ -1,7 +1,7 @@
 import pytest
 
 from ninet.data.spec import StereoConcat, open_dataset, parse_spec, parse_specs
-from ninet.data.synth_dataset import VALIDATION_SEED_OFFSET, SyntheticDataset
+from ninet.data.synth.dataset import VALIDATION_SEED_OFFSET, SyntheticDataset
 from ninet.errors import DataError
 
 
@@ -42,3 +42,19 @@ def test_combined_datasets(fixtures):
 def test_kitti_needs_two_paths(fixtures):
     with pytest.raises(DataError, match="two paths"):
         open_dataset(f"kitti:{fixtures / 'kitti2015'}")
+
+
+def test_every_kind_has_a_natural_split():
+    from ninet.data.spec import KINDS, NATURAL_SPLITS
+
+    assert set(NATURAL_SPLITS) == set(KINDS)
+    assert {NATURAL_SPLITS[k] for k in ("drivingstereo", "eth3d", "karlsruhe", "kitti_raw", "middlebury")} == {"all"}
+
+
+def test_whole_folder_kinds_ignore_the_callers_split(fixtures):
+    for split in ("train", "val", "test"):
+        assert len(open_dataset(f"karlsruhe:{fixtures / 'karlsruhe'}", split=split)) == 56
+        assert len(open_dataset(f"drivingstereo:{fixtures / 'drivingstereo'}", split=split)) == 10
+    assert len(open_dataset(f"drivingstereo:{fixtures / 'drivingstereo'}@test")) == 0  # the spec's own split
+    with pytest.raises(DataError, match="unknown option"):
+        open_dataset(f"eth3d:{fixtures / 'eth3d'}@noc")

@@ -3,10 +3,10 @@
     python -m tests.fuzz.atheris_entry TYPE [atheris/libFuzzer options, e.g. -max_total_time=3600 CORPUS_DIR]
 
 TYPE is one of the hypothesis suite's targets (``image``, ``kitti-disparity-png``, ``pfm``,
-``middlebury-calib``, ``kitti-calib``, ``checkpoint``, ``variant-toml``). The valid seeds of that
-type are written to ``fuzz-corpus/TYPE/`` to start from. Every input is written to a file and read
-with the same reader as the hypothesis tests: a NinetError is the expected refusal; any other
-exception is a crash that atheris reports with the input that caused it.
+``middlebury-calib``, ``kitti-calib``, ``checkpoint``, ``variant-toml``, ``npy-normals``). The
+valid seeds of that type are written to ``fuzz-corpus/TYPE/`` to start from. Every input is written
+to a file and read with the same reader as the hypothesis tests: a NinetError is the expected
+refusal; any other exception is a crash that atheris reports with the input that caused it.
 """
 
 from __future__ import annotations

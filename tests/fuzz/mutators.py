@@ -108,6 +108,21 @@ def png_huge(seed: bytes, draw) -> bytes:
     return seed[:12] + chunk + struct.pack(">I", zlib.crc32(chunk)) + seed[33:]
 
 
+def npy_huge(seed: bytes, draw) -> bytes:
+    """A version 1.0 ``.npy`` header's height and/or width set huge, the data left as it was (so only the
+    size check can refuse it); the header is re-padded to numpy's 64-byte alignment."""
+    length = int.from_bytes(seed[8:10], "little")
+    header = seed[10 : 10 + length].decode("latin1")
+    height, width = map(int, re.search(r"'shape': \((\d+), (\d+)", header).groups())
+    which = draw(st.sampled_from(["height", "width", "both"]))
+    height = huge_side(draw) if which in ("height", "both") else height
+    width = huge_side(draw) if which in ("width", "both") else width
+    header = re.sub(r"'shape': \(\d+, \d+", f"'shape': ({height}, {width}", header).rstrip()
+    padded = -(-(10 + len(header) + 1) // 64) * 64 - 10
+    header = header.ljust(padded - 1) + "\n"
+    return seed[:8] + len(header).to_bytes(2, "little") + header.encode("latin1") + seed[10 + length :]
+
+
 def jpeg_huge(seed: bytes, draw) -> bytes:
     """The start-of-frame's 16-bit height and/or width set to 8192…65535."""
     at = 2

@@ -114,6 +114,21 @@ def pfm_seeds() -> list[tuple[str, bytes]]:
 
 
 @functools.cache
+def npy_seeds() -> list[tuple[str, bytes]]:
+    """(H, W, 3) normals as ``ninet infer`` writes them (``normals.npy``), and the other layouts np.save makes."""
+    from ninet.io.npy import write_npy
+
+    normals = np.random.default_rng(4).normal(size=(6, 8, 3)).astype(np.float32)
+    normals[0, 0] = np.nan
+    return [
+        ("npy-normals-f32", written(write_npy, ".npy", normals)),
+        ("npy-normals-f64-be", written(write_npy, ".npy", normals.astype(">f8"))),
+        ("npy-normals-fortran", written(write_npy, ".npy", np.asfortranarray(normals))),
+        ("npy-normals-1x1", written(write_npy, ".npy", np.ones((1, 1, 3), np.float16))),
+    ]
+
+
+@functools.cache
 def middlebury_calib_seeds() -> list[tuple[str, bytes]]:
     return [
         ("middlebury-2014", MIDDLEBURY_CALIB),

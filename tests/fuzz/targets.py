@@ -198,6 +198,16 @@ def variant_special(seed: bytes) -> list[st.SearchStrategy]:
     ]
 
 
+def read_npy_normals(path: Path):
+    from ninet.io.prediction import read_normals
+
+    return read_normals(path)
+
+
+def check_npy_normals(normals: np.ndarray) -> None:
+    assert normals.dtype == np.float32 and normals.ndim == 3 and normals.shape[2] == 3 and normals.flags.c_contiguous
+
+
 def _middlebury(path: Path):
     from ninet.io import read_middlebury_calib
 
@@ -244,5 +254,14 @@ TARGETS = {
             truncation_fails=True,
         ),
         Target("variant-toml", ".toml", seeds.variant_seeds, read_variant, check_variant, variant_special),
+        Target(
+            "npy-normals",
+            ".npy",
+            seeds.npy_seeds,
+            read_npy_normals,
+            check_npy_normals,
+            lambda seed: [m.rewritten(seed, "npy-huge-shape", m.npy_huge, must_fail=True)],
+            truncation_fails=True,
+        ),
     ]
 }

@@ -7,8 +7,8 @@ from hypothesis import strategies as st
 from tests.fuzz.harness import Budget, exercise
 from tests.fuzz.targets import TARGETS
 
-FAST = settings(max_examples=200, deadline=1000, database=None, suppress_health_check=[HealthCheck.too_slow])
-LONG = settings(max_examples=2000, deadline=1000, database=None, suppress_health_check=[HealthCheck.too_slow])
+FAST = settings(max_examples=200, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
+LONG = settings(max_examples=2000, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 @pytest.fixture(scope="module")

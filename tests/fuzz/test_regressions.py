@@ -76,7 +76,7 @@ def test_data_check_of_a_png_cut_inside_its_size_field(tmp_path, cut):
         image_size(path)
 
 
-RECORD = "name = 'x'\nmax_disp = 64\n[modules]\nnormal_branch = true\nattention = true\ndynamic_filtering = true\npropagation = 'none'\n"
+RECORD = "max_disp = 64\n[modules]\nnormal_branch = true\nattention = true\ndynamic_filtering = true\npropagation = 'none'\n"
 
 
 @pytest.mark.parametrize(
@@ -216,7 +216,7 @@ def test_a_training_state_skeleton_nested_too_deeply(tmp_path):
     """Was: RecursionError out of load_training_state."""
     from safetensors.torch import save_file
 
-    from ninet.training_state import STATE_KEY, load_training_state
+    from ninet.train.state import STATE_KEY, load_training_state
 
     path = tmp_path / "state.safetensors"
     save_file({}, str(path), metadata={STATE_KEY: "[" * 100_000 + "]" * 100_000})

@@ -20,7 +20,7 @@ from hypothesis.extra import numpy as hnp
 import ninet
 from ninet.checkpoint import read_tensors
 from ninet.io import read_disparity, read_kitti_disparity, read_pfm, write_kitti_disparity, write_pfm
-from ninet.training_state import load_training_state, save_training_state
+from ninet.train.state import load_training_state, save_training_state
 
 SETTINGS = settings(max_examples=60, deadline=None, database=None)
 sides = st.integers(1, 48)

@@ -4,7 +4,8 @@ import re
 import numpy as np
 import pytest
 
-from ninet.io import KittiCalib, MiddleburyCalib, read_calib, read_kitti_calib, read_middlebury_calib
+from ninet.geometry import depth_from_disparity
+from ninet.io import KittiCalib, MiddleburyCalib, read_calib, read_intrinsics, read_kitti_calib, read_middlebury_calib
 from tests.io.helpers import raises_data_error
 from tests.samples import MIDDLEBURY_2014
 
@@ -78,12 +79,12 @@ def test_middlebury_2014_with_every_key(tmp_path):
     assert (calib.ndisp, calib.vmin, calib.vmax) == (280, 31.0, 257.0)
     assert calib.extra == {"isint": "0", "dyavg": "0.918", "dymax": "1.516"}
     assert (calib.focal, calib.cx, calib.cy) == (3997.684, 1176.728, 1011.728)
-    # Z = baseline · f / (d + doffs), millimetres
-    depth = calib.depth_from_disparity(np.array([[100.0, 0.0], [-200.0, np.nan]], dtype=np.float32))
-    assert depth.dtype == np.float32 and depth.shape == (2, 2)
-    np.testing.assert_allclose(depth[0], [193.001 * 3997.684 / 231.111, 193.001 * 3997.684 / 131.111], rtol=1e-6)
-    assert depth[1, 0] == np.inf and np.isnan(depth[1, 1])
-    assert calib.depth_from_disparity(np.array([np.inf]))[0] == 0.0
+    # Z = f · baseline / (d + doffs), metres (the file's baseline is in millimetres): the one formula, in geometry
+    disparity = np.array([[100.0, 0.0, -200.0], [np.nan, np.inf, -131.5]], dtype=np.float32)
+    depth = depth_from_disparity(disparity, calib.intrinsics)
+    assert depth.shape == (2, 3)
+    np.testing.assert_allclose(depth[0, :2], [0.193001 * 3997.684 / 231.111, 0.193001 * 3997.684 / 131.111], rtol=1e-6)
+    assert np.isnan(depth[0, 2]) and np.isnan(depth[1]).all()  # d + doffs ≤ 0, NaN, inf: no finite depth
 
 
 def test_calib_is_frozen_and_read_only(tmp_path):
@@ -131,8 +132,9 @@ def test_kitti_object_fixture(fixtures):
         assert calib.extra["P0"].shape == (3, 4) and calib.extra["R0_rect"].shape == (3, 3)
         np.testing.assert_array_equal(calib.extra["Tr_velo_to_cam"].ravel(), kitti_line(text, "Tr_velo_to_cam"))
         # Z = f · B / d, metres: 10 px at f ≈ 707 px, B ≈ 0.537 m is ≈ 38 m
-        depth = calib.depth_from_disparity(np.array([10.0, 0.0]))
-        assert depth[0] == pytest.approx(707.0493 * calib.baseline / 10) and depth[1] == np.inf
+        depth = depth_from_disparity(np.array([[10.0, 0.0]]), calib.intrinsics)
+        # f·B = P2[0, 3] − P3[0, 3]; d = 0: no finite depth
+        assert depth[0, 0] == pytest.approx((45.75831 + 334.1081) / 10) and np.isnan(depth[0, 1])
 
 
 def test_kitti_raw_cam_to_cam(tmp_path):
@@ -191,3 +193,49 @@ def test_read_calib_rejects_unknown_text(tmp_path):
     path.write_text("focal: 700\nbaseline: 0.5\n")
     message = raises_data_error(read_calib, path)
     assert "no 'cam0=' line" in message and "'P2:' or 'P_rect_02:'" in message
+
+
+# --- → Intrinsics (ninet.geometry), baseline in metres ----------------------------------------
+
+
+def test_kitti_intrinsics(fixtures):
+    intr = read_intrinsics(fixtures / KITTI_OBJECT)
+    # P2: 707.0493 0 604.0814 45.75831 / 0 707.0493 180.5066 …; P3[0, 3] = −334.1081
+    assert intr.fx == intr.fy == pytest.approx(707.0493)
+    assert (intr.cx, intr.cy) == pytest.approx((604.0814, 180.5066))
+    assert intr.baseline == pytest.approx((45.75831 + 334.1081) / 707.0493)  # metres, ≈ 0.537
+    assert 0.5 < intr.baseline < 0.6 and intr.doffs == 0.0 and intr.size is None
+    assert intr == read_kitti_calib(fixtures / KITTI_OBJECT).intrinsics
+
+
+@pytest.mark.parametrize(
+    "scene, values",
+    [
+        ("delivery_area_1l", (541.764, 553.869, 232.396, 0.0599101, (489, 942))),
+        ("playground_1l", (542.019, 541.836, 255.198, 0.0595549, (490, 941))),
+    ],
+)
+def test_eth3d_intrinsics(fixtures, scene, values):
+    intr = read_intrinsics(fixtures / "eth3d_calib/two_view_training" / scene / "calib.txt")
+    focal, cx, cy, baseline_m, size = values
+    assert (intr.fx, intr.fy, intr.cx, intr.cy) == pytest.approx((focal, focal, cx, cy))
+    assert intr.baseline == pytest.approx(baseline_m)  # calib.txt: millimetres → metres
+    assert intr.doffs == 0.0 and intr.size == size  # (height, width)
+
+
+def test_middlebury_intrinsics_keep_doffs_and_size(tmp_path):
+    path = tmp_path / "calib.txt"
+    path.write_text(
+        "cam0=[3997.684 0 1176.728; 0 3990.5 1011.728; 0 0 1]\ncam1=[3997.684 0 1307.839; 0 3997.684 1011.728; 0 0 1]\n"
+        "doffs=131.111\nbaseline=193.001\nwidth=2964\nheight=1988\nndisp=280\n"
+    )
+    intr = read_intrinsics(path)
+    assert (intr.fx, intr.fy, intr.cx, intr.cy) == (3997.684, 3990.5, 1176.728, 1011.728)
+    assert intr.baseline == pytest.approx(0.193001) and intr.doffs == 131.111 and intr.size == (1988, 2964)
+
+
+def test_intrinsics_that_cannot_describe_a_camera(tmp_path):
+    path = tmp_path / "calib.txt"
+    path.write_text(MIDDLEBURY_2014.replace("baseline=193.001", "baseline=-5"))
+    assert read_middlebury_calib(path).baseline == -5.0  # the record holds what the file says
+    assert "baseline must be > 0 (metres)" in raises_data_error(read_intrinsics, path)

@@ -80,7 +80,7 @@ def test_npy_huge_declared_shape_is_rejected_without_allocating(tmp_path):
     header = header.ljust(118) + b"\n"
     path.write_bytes(b"\x93NUMPY\x01\x00" + len(header).to_bytes(2, "little") + header + b"\0" * 48)
     message = raises_data_error(read_disparity, path)
-    assert "truncated .npy: header declares 100000×100000 float64 (80000000000 bytes)" in message
+    assert "truncated .npy: header declares shape (100000, 100000) float64 (80000000000 bytes)" in message
     assert message.endswith("but only 48 bytes follow")
 
 

@@ -2,7 +2,7 @@ import pytest
 import torch
 
 from ninet.errors import ShapeError
-from ninet.models.correlation import correlation_1d
+from ninet.models.correlation import correlation_1d, shifted_right
 
 
 def naive_correlation(left, right, levels):
@@ -16,10 +16,11 @@ def naive_correlation(left, right, levels):
     return out
 
 
+@pytest.mark.parametrize("export", [False, True])
 @pytest.mark.parametrize("levels", [1, 3, 8, 11])
-def test_correlation_equals_loop(levels):
+def test_correlation_equals_loop(levels, export):
     left, right = torch.randn(2, 5, 4, 8, dtype=torch.float64), torch.randn(2, 5, 4, 8, dtype=torch.float64)
-    got = correlation_1d(left, right, levels)
+    got = correlation_1d(left, right, levels, export=export)
     assert got.shape == (2, levels, 4, 8)
     torch.testing.assert_close(got, naive_correlation(left, right, levels))
 
@@ -43,3 +44,15 @@ def test_peak_at_true_shift():
 def test_shape_mismatch_is_named():
     with pytest.raises(ShapeError, match="right"):
         correlation_1d(torch.rand(1, 3, 4, 8), torch.rand(1, 3, 4, 9), 4)
+
+
+@pytest.mark.parametrize("export", [False, True])
+@pytest.mark.parametrize("levels", [1, 4, 9])
+def test_shifted_right_reads_x_minus_d(levels, export):
+    right = torch.randn(2, 3, 4, 7)
+    got = shifted_right(right, levels, export=export)
+    assert got.shape == (2, 3, levels, 4, 7)
+    for d in range(levels):
+        for x in range(7):
+            expected = right[..., x - d] if x >= d else torch.zeros(2, 3, 4)
+            assert torch.equal(got[:, :, d, :, x], expected)

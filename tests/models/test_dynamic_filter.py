@@ -22,11 +22,12 @@ def test_one_hot_left_neighbour_shifts_by_one_pixel():
     assert torch.all(out[..., 0] == 0)
 
 
+@pytest.mark.parametrize("export", [False, True])
 @pytest.mark.parametrize("k, h, w", [(5, 4, 6), (3, 5, 7), (5, 2, 3)])
-def test_eq8_equals_explicit_sum(k, h, w):
+def test_eq8_equals_explicit_sum(k, h, w, export):
     x = torch.randn(1, 2, h, w, dtype=torch.float64)
     a = torch.softmax(torch.randn(1, k * k, h, w, dtype=torch.float64), 1)
-    out = dynamic_filter(x, a, k)
+    out = dynamic_filter(x, a, k, export=export)
     r = k // 2
     for i in range(h):
         for j in range(w):

@@ -3,7 +3,7 @@ import math
 import pytest
 import torch
 
-from ninet.models.propagation import NEIGHBOURS, Propagation, normalise_affinities, propagate
+from ninet.models.propagation import NEIGHBOURS, Propagation, affinities, normalise_affinities, propagate
 
 
 def bilinear_zero(img, y, x):
@@ -116,3 +116,94 @@ def test_fusion_mixes_with_the_input():
     full.load_state_dict(module.state_dict())
     d, c, g = torch.rand(1, 1, 8, 8) * 9, torch.rand(1, 1, 8, 8), torch.randn(1, 9, 8, 8)
     torch.testing.assert_close(module(d, c, g), 0.7 * d + 0.3 * full(d, c, g))
+
+
+@pytest.mark.parametrize("normalisation", ["paper", "nlspn"])
+def test_propagate_is_eq6_on_the_normalised_affinities(normalisation):
+    """propagate = a per-pixel Eq. 6 loop over normalise_affinities' ã (Eq. 5) at the sampled neighbours."""
+    h, w = 4, 5
+    d = torch.rand(2, 1, h, w, dtype=torch.float64) * 10
+    c = torch.rand(2, 1, h, w, dtype=torch.float64)
+    a = torch.randn(2, 8, h, w, dtype=torch.float64) * 3  # Σ|a c| > 1 at most pixels: the floor matters for neither
+    off = torch.randn(2, 8, 2, h, w, dtype=torch.float64)
+    got = propagate(d, c, a, off, normalisation)
+    expected = torch.zeros_like(d)
+    for b in range(2):
+        dn = torch.zeros(8, h, w, dtype=torch.float64)
+        cn = torch.zeros(8, h, w, dtype=torch.float64)
+        for i, (py, px) in enumerate(NEIGHBOURS):
+            for y in range(h):
+                for x in range(w):
+                    qy, qx = y + py + float(off[b, i, 0, y, x]), x + px + float(off[b, i, 1, y, x])
+                    dn[i, y, x] = bilinear_zero(d[b, 0], qy, qx)
+                    cn[i, y, x] = bilinear_zero(c[b, 0], qy, qx)
+        at = normalise_affinities(a[b : b + 1], cn[None], normalisation)[0]
+        for y in range(h):
+            for x in range(w):
+                mixed = sum(float(at[i, y, x]) * float(dn[i, y, x]) for i in range(8))
+                expected[b, 0, y, x] = mixed + (1 - float(at[:, y, x].sum())) * float(d[b, 0, y, x])  # Eq. 6
+    torch.testing.assert_close(got, expected)
+
+
+def test_unknown_normalisation_is_a_config_error():
+    from ninet.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="nlspn"):
+        normalise_affinities(torch.ones(1, 8, 2, 2), torch.ones(1, 8, 2, 2), "softmax")
+
+
+# ------------------------------------------------------------------ Eq. 5's floor and NLSPN's scale (issue 16)
+
+#: a 3×3 disparity; at the centre (5) only the right neighbour (6) has an affinity, a = 0.1
+_D = torch.tensor([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0], [7.0, 8.0, 9.0]], dtype=torch.float64).view(1, 1, 3, 3)
+_RIGHT = NEIGHBOURS.index((0, 1))
+
+
+def _one_affinity(value: float = 0.1) -> torch.Tensor:
+    a = torch.zeros(1, 8, 3, 3, dtype=torch.float64)
+    a[0, _RIGHT, 1, 1] = value
+    return a
+
+
+@pytest.mark.parametrize("c", [0.9, 0.01])
+def test_the_floor_lets_confidence_gate_and_the_paper_normalisation_does_not(c):
+    confidence = torch.full_like(_D, c)
+    # floor 1: Σ|a c| = 0.1 c < 1, so ã = 0.1 c and d̃ = 5 + 0.1 c (6 − 5): 5.09 for c = 0.9, 5.001 for c = 0.01
+    floor = propagate(_D, confidence, _one_affinity(), None, "nlspn")[0, 0, 1, 1].item()
+    assert floor == pytest.approx(5 + 0.1 * c, abs=1e-12)
+    # paper: ã = 0.1 c / max(ε, 0.1 c) = 1 whatever c, so d̃ = 6 for both
+    paper = propagate(_D, confidence, _one_affinity(), None, "paper")[0, 0, 1, 1].item()
+    assert paper == pytest.approx(6.0, abs=1e-12)
+
+
+def test_nlspn_affinities_divide_tanh_by_gamma_times_the_neighbours():
+    logits = torch.tensor([0.0, 0.5, -2.0, 3.0, 0.1, -0.1, 1.0, 10.0]).view(1, 8, 1, 1)
+    gamma = torch.tensor(0.5)
+    torch.testing.assert_close(affinities(logits, gamma, per_neighbour=True), torch.tanh(logits) / 4.0)  # γ·K = 0.5·8
+    torch.testing.assert_close(affinities(logits, gamma), torch.tanh(logits) / 0.5)
+    module = Propagation(guidance_ch=9, width=0.25, learn_offsets=False, normalisation="nlspn", per_neighbour=True)
+    with torch.no_grad():
+        module.guidance[-1].bias[_RIGHT] = math.atanh(0.4)  # a = 0.4 / (0.5 · 8) = 0.1 everywhere for that neighbour
+    d = torch.rand(1, 1, 3, 3) * 10
+    out = module(d, torch.ones_like(d), torch.zeros(1, 9, 3, 3))
+    assert out[0, 0, 1, 1].item() == pytest.approx(d[0, 0, 1, 1].item() + 0.1 * (d[0, 0, 1, 2] - d[0, 0, 1, 1]).item(), rel=1e-5)
+
+
+def test_the_step0_gradient_is_bounded_with_the_floor():
+    """At the zero-initialised start (â = 0, a = 0), ∂d̃_p/∂â_i = c_i (d_i − d_p) / (γ·K) with the floor of 1,
+    against c_i (d_i − d_p) / (γ·ε) with the paper's: 1/ε larger."""
+    gamma, k, eps = torch.tensor(0.5, dtype=torch.float64), 8, 1e-6
+    c = torch.rand(1, 1, 3, 3, dtype=torch.float64)
+    # by hand at the centre: the neighbours' c_i (d_i − 5)
+    hand = torch.tensor(
+        [float(c[0, 0, 1 + dy, 1 + dx]) * (float(_D[0, 0, 1 + dy, 1 + dx]) - 5.0) for dy, dx in NEIGHBOURS], dtype=torch.float64
+    )
+    for normalisation, per_neighbour, scale in (("nlspn", True, 1 / (0.5 * k)), ("paper", False, 1 / (0.5 * eps))):
+        logits = torch.zeros(1, 8, 3, 3, dtype=torch.float64, requires_grad=True)
+        out = propagate(_D, c, affinities(logits, gamma, per_neighbour), None, normalisation, eps)
+        out[0, 0, 1, 1].backward()
+        torch.testing.assert_close(logits.grad[0, :, 1, 1], hand * scale)
+    # the floor's bound: |∂d̃/∂â| ≤ max |d_i − d| / (γ·K) = 4 / 4 = 1 (the paper's reaches ≈ 4/(γ·ε) = 8e6)
+    logits = torch.zeros(1, 8, 3, 3, dtype=torch.float64, requires_grad=True)
+    propagate(_D, c, affinities(logits, gamma, True), None, "nlspn").sum().backward()
+    assert logits.grad.abs().max() <= 4 / (0.5 * k)

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from ninet import create_model, get_config
-from ninet.complexity import count_parameters
+from ninet.models.complexity import count_parameters
 from ninet.models.ninet import NINet
 from ninet.models.residual import ResidualStage
 from tests.conftest import VARIANTS

@@ -2,7 +2,7 @@
 
     python -m torch.distributed.run --nproc_per_node 2 tests/train/ddp_worker.py OUT CONFIG_JSON
 
-Trains ``TrainConfig(**json.loads(CONFIG_JSON))`` with the real :class:`~ninet.train.Trainer`
+Trains ``TrainConfig.from_dict(json.loads(CONFIG_JSON))`` with the real :class:`~ninet.train.Trainer`
 (which joins the process group from torchrun's environment), then writes, outside the run folder:
 
 * ``OUT/rank{R}.safetensors``: this rank's final ``model.state_dict()``;
@@ -40,7 +40,7 @@ class RecordingEpochIndexed(EpochIndexed):
 
 
 def main() -> int:
-    out, config = Path(sys.argv[1]), TrainConfig(**json.loads(sys.argv[2]))
+    out, config = Path(sys.argv[1]), TrainConfig.from_dict(json.loads(sys.argv[2]))
     rank = int(os.environ["RANK"])
     torch.set_num_threads(1)
     trainer_module.EpochIndexed = RecordingEpochIndexed

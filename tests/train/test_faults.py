@@ -25,7 +25,7 @@ import torch
 from ninet.checkpoint import read_metadata, read_tensors
 from ninet.train.manifest import MANIFEST
 from ninet.train.run_dir import LAST, METRICS, STATE
-from ninet.training_state import load_training_state
+from ninet.train.state import load_training_state
 
 ROOT = Path(__file__).resolve().parents[2]
 STEPS = 8  # synth:16 at batch 2: one epoch, a checkpoint after every step, validation at the end

@@ -3,7 +3,8 @@
 import pytest
 import torch
 
-from ninet.metrics import summarize
+from ninet.eval import summarize
+from ninet.registry import get_config
 from ninet.train import TrainConfig, Trainer
 
 
@@ -17,9 +18,9 @@ def pair_epe(trainer: Trainer) -> float:
 
 @pytest.mark.slow
 def test_tiny_model_overfits_one_pair(tmp_path):
-    config = TrainConfig(variant="baseline", width=0.125, data="synth:1@128x256", crop=(128, 256), batch_size=1, steps=150,
-                         lr=2e-3, milestones=(), lr_factors=(), precision="fp32", device="cpu", max_disp=64, val_count=1,
-                         checkpoint_every=10**6, out=str(tmp_path), name="overfit")  # fmt: skip
+    config = TrainConfig(model=get_config("baseline", width=0.125, max_disp=64), data="synth:1@128x256", crop=(128, 256),
+                         batch_size=1, steps=150, lr=2e-3, milestones=(), lr_factors=(), precision="fp32", device="cpu",
+                         val_count=1, checkpoint_every=10**6, out=str(tmp_path), name="overfit")  # fmt: skip
     trainer = Trainer(config)
     before = pair_epe(trainer)
     assert trainer.fit().status == "completed"

@@ -6,14 +6,15 @@ import pytest
 import torch
 
 import ninet
+import ninet.train
 from ninet.train import TrainConfig, Trainer
 from ninet.train.run_dir import BEST, LAST, STATE
 from tests.conftest import VARIANTS
 
 
-def tiny(tmp_path, **values):
-    base = dict(variant="arl-ndp", width=0.125, data="synth:8@64x128", crop=(64, 128), batch_size=2, steps=3,
-                precision="fp32", device="cpu", max_disp=64, val_count=1, log_every=1, checkpoint_every=100,
+def tiny(tmp_path, variant="arl-ndp", **values):
+    base = dict(model=ninet.get_config(variant, width=0.125, max_disp=64), data="synth:8@64x128", crop=(64, 128),
+                batch_size=2, steps=3, precision="fp32", device="cpu", val_count=1, log_every=1, checkpoint_every=100,
                 out=str(tmp_path), name="run")  # fmt: skip
     return TrainConfig(**{**base, **values})
 
@@ -35,7 +36,9 @@ def test_run_folder_contents(tmp_path):
     names = {p.name for p in result.run_dir.iterdir()}
     assert {"config.json", "metrics.jsonl", LAST, BEST, STATE, "training_curves.png", "val_prediction.png"} <= names
     config = json.loads((result.run_dir / "config.json").read_text())
-    assert config["train"]["variant"] == "arl-ndp" and config["model"]["width"] == 0.125 and config["total_steps"] == 3
+    model = config["train"]["model"]
+    assert model["name"] == "arl-ndp" and model["width"] == 0.125 and model["max_disp"] == 64 and config["total_steps"] == 3
+    assert "model" not in ninet.read_metadata(result.run_dir / LAST)["train"]  # the checkpoint's "config" is the model
     assert not [p for p in result.run_dir.iterdir() if p.name.endswith(".tmp")]
 
 
@@ -49,7 +52,7 @@ def test_resume_matches_an_uninterrupted_run(tmp_path):
     interrupted.events.stepped = lambda row: setattr(interrupted, "stop_requested", row["step"] >= 3)  # mid-epoch
     first = interrupted.fit()
     assert first.status == "interrupted" and first.step == 3
-    resumed = Trainer(TrainConfig.load(first.run_dir / "config.json"), run_path=first.run_dir, resume=True).fit()
+    resumed = ninet.train.run(first.run_dir)  # the one entry: a run folder resumes with its saved config
     assert resumed.step == 6
     a, b = _weights(straight.run_dir / LAST), _weights(resumed.run_dir / LAST)
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
@@ -133,3 +136,32 @@ def test_data_workers_leave_stop_signals_to_the_main_process():
             "os.kill(os.getpid(), signal.SIGTERM); os.kill(os.getpid(), signal.SIGINT); print('alive')")  # fmt: skip
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0 and result.stdout.strip() == "alive"
+
+
+def test_every_step_is_reported_and_metrics_every_log_interval(tmp_path):
+    trainer = Trainer(tiny(tmp_path, steps=3, log_every=2))
+    advanced, stepped = [], []
+    trainer.events.advanced = advanced.append
+    trainer.events.stepped = lambda row: stepped.append(row["step"])
+    trainer.fit()
+    assert advanced == [1, 2, 3] and stepped == [2, 3]  # the last step is always logged
+
+
+def test_a_failed_run_removes_only_a_folder_it_created(tmp_path, monkeypatch):
+    from ninet.errors import DataError
+
+    def corrupt(self, batch):
+        raise DataError("a corrupt pair")
+
+    monkeypatch.setattr(Trainer, "_train_step", corrupt)
+    fresh = Trainer(tiny(tmp_path, name="fresh"))
+    assert fresh.run.path.is_dir()  # created once everything was set up
+    with pytest.raises(DataError):
+        fresh.fit()
+    assert not fresh.run.path.exists()
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep")
+    with pytest.raises(DataError):
+        Trainer(tiny(tmp_path), run_path=mine).fit()
+    assert (mine / "notes.txt").read_text() == "keep" and (mine / "config.json").exists()

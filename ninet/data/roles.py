@@ -1,0 +1,89 @@
+"""What each real folder of the fixtures root (``../shared/data``) may be used for, written once.
+
+Three roles (the fixtures' README): **validation** may select checkpoints, stop runs and decide
+generator, augmentation and hyper-parameter choices; **test** is reported only, never trained on,
+selected or tuned with; **unlabelled** pairs have no ground truth and may serve self- or
+teacher-supervised training. :data:`FOLDERS` maps each folder (relative to the root) to its role and
+the spec string that reads it; ``validation_specs(root)`` and friends give the specs of one role.
+
+>>> validation_specs("/data")  # doctest: +SKIP
+['middlebury:/data/middlebury2005_2006', 'drivingstereo:/data/drivingstereo']
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import NamedTuple
+
+from ninet.errors import DataError
+
+ROLE_NAMES = ("validation", "test", "unlabelled")
+
+
+class Folder(NamedTuple):
+    """One folder of the fixtures root: its ``role`` and its spec as ``KIND:{path}[@OPTIONS]``."""
+
+    role: str
+    spec: str
+
+
+#: folder (relative to the fixtures root) → role and spec, in the README's order
+FOLDERS: dict[str, Folder] = {
+    "middlebury2005_2006": Folder("validation", "middlebury:{path}"),
+    "drivingstereo": Folder("validation", "drivingstereo:{path}"),
+    "middlebury2014/MiddEval3/trainingQ": Folder("test", "middlebury:{path}"),
+    "kitti2015": Folder("test", "kitti2015:{path}@training"),
+    "kitti2012": Folder("test", "kitti2012:{path}@training"),
+    "flyingthings3d": Folder("test", "sceneflow:{path}@all"),
+    "sceneflow_flat": Folder("test", "folder:{path}"),
+    "middlebury2001_2003": Folder("test", "middlebury:{path}"),
+    "middlebury2014/MiddEval3/testQ": Folder("unlabelled", "middlebury:{path}"),
+    "eth3d": Folder("unlabelled", "eth3d:{path}"),
+    "karlsruhe": Folder("unlabelled", "karlsruhe:{path}"),
+    "kitti_raw": Folder("unlabelled", "kitti_raw:{path}"),
+}
+#: folder → role
+ROLES: dict[str, str] = {folder: entry.role for folder, entry in FOLDERS.items()}
+
+
+def specs(root: str | os.PathLike, role: str) -> list[str]:
+    """The spec strings of the folders of ``role`` that exist under ``root`` (absent ones are left out).
+
+    Raises:
+        DataError: ``role`` is not one of :data:`ROLE_NAMES`, or ``root`` is not a folder.
+    """
+    if role not in ROLE_NAMES:
+        raise DataError(f"unknown data role '{role}': expected one of {', '.join(ROLE_NAMES)}")
+    root = Path(root)
+    if not root.is_dir():
+        raise DataError(f"{root}: not a folder (the real fixtures root, e.g. ../shared/data)")
+    return [
+        entry.spec.format(path=root / folder)
+        for folder, entry in FOLDERS.items()
+        if entry.role == role and (root / folder).is_dir()
+    ]
+
+
+def validation_specs(root: str | os.PathLike) -> list[str]:
+    """Specs of the validation folders under ``root``: checkpoint selection and tuning may use them."""
+    return specs(root, "validation")
+
+
+def test_specs(root: str | os.PathLike) -> list[str]:
+    """Specs of the test folders under ``root``: report only."""
+    return specs(root, "test")
+
+
+def unlabelled_specs(root: str | os.PathLike) -> list[str]:
+    """Specs of the unlabelled folders under ``root``: pairs without ground truth."""
+    return specs(root, "unlabelled")
+
+
+def role_of(path: str | os.PathLike, root: str | os.PathLike) -> str | None:
+    """The role of the folder holding ``path`` under ``root`` (the deepest listed one), or None when
+    ``path`` is not inside a listed folder of ``root``."""
+    path, root = Path(path).resolve(), Path(root).resolve()
+    inside = [folder for folder in FOLDERS if path == root / folder or root / folder in path.parents]
+    return FOLDERS[max(inside, key=len)].role if inside else None
+test_specs.__test__ = False  # a role, not a pytest test, wherever it is imported

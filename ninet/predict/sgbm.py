@@ -1,0 +1,128 @@
+"""The SGBM backend: OpenCV semi-global matching, the classical reference beside the network and the
+pseudo-normal teacher.
+
+:class:`SGBMPredictor` runs :func:`sgbm_disparity` and fills its holes with :func:`fill_holes` (the KITTI
+devkit's background interpolation), so every pixel has an estimate and its numbers compare with a dense
+network's; the prediction's ``confidence`` is 1 where SGBM itself estimated the disparity and 0 where it
+was filled (its mean is the raw density).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import cv2
+import numpy as np
+
+from ninet.errors import DataError
+from ninet.io.prediction import Prediction
+from ninet.predict.base import check_max_disp, check_pair, to_uint8
+
+#: the search range when none is given, pixels
+DEFAULT_MAX_DISP = 192
+
+
+def sgbm_disparity(left: np.ndarray, right: np.ndarray, max_disp: int = 192, block: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """OpenCV StereoSGBM (3-way) with the usual KITTI settings.
+
+    Args:
+        left, right: (H, W, 3) uint8 RGB, rectified.
+        max_disp: disparity search range in pixels (rounded up to a multiple of 16).
+        block: matching block size (odd).
+
+    Returns:
+        disparity (H, W) float32 pixels (0 where invalid) and valid (H, W) bool.
+    """
+    num = int(np.ceil(max_disp / 16) * 16)
+    matcher = cv2.StereoSGBM_create(
+        minDisparity=0,
+        numDisparities=num,
+        blockSize=block,
+        P1=8 * 3 * block * block,
+        P2=32 * 3 * block * block,
+        disp12MaxDiff=1,
+        uniquenessRatio=10,
+        speckleWindowSize=100,
+        speckleRange=2,
+        mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+    )
+    grey = lambda image: cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY)  # noqa: E731
+    raw = matcher.compute(grey(left), grey(right)).astype(np.float32) / 16.0
+    valid = raw > 0
+    return np.where(valid, raw, 0).astype(np.float32), valid
+
+
+def fill_holes(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Fill invalid pixels along each row with the smaller of the nearest valid values to their left
+    and right (background-favouring, as the KITTI devkit interpolates); rows without any valid
+    pixel take the image's median. (H, W) float32 → (H, W) float32, dense."""
+    h, w = disparity.shape
+    if valid.all():
+        return disparity.astype(np.float32)
+    cols = np.arange(w)[None, :].repeat(h, 0)
+    left_idx = np.maximum.accumulate(np.where(valid, cols, -1), axis=1)
+    right_idx = np.flip(np.minimum.accumulate(np.flip(np.where(valid, cols, w), 1), axis=1), 1)
+    rows = np.arange(h)[:, None].repeat(w, 1)
+    big = np.float32(np.inf)
+    from_left = np.where(left_idx >= 0, disparity[rows, np.clip(left_idx, 0, w - 1)], big)
+    from_right = np.where(right_idx < w, disparity[rows, np.clip(right_idx, 0, w - 1)], big)
+    filled = np.where(valid, disparity, np.minimum(from_left, from_right))
+    fallback = float(np.median(disparity[valid])) if valid.any() else 0.0
+    return np.where(np.isfinite(filled), filled, fallback).astype(np.float32)
+
+
+def search_range(max_disp: float, width: int) -> int:
+    """SGBM's ``numDisparities``: ``max_disp`` rounded up to a multiple of 16, kept below the image width
+    as OpenCV requires.
+
+    Raises:
+        DataError: the image is too narrow (≤ 16 px) for any search range.
+    """
+    search = min(16 * math.ceil(max_disp / 16), 16 * ((width - 1) // 16))
+    if search < 16:
+        raise DataError(f"{width} px wide, too narrow for SGBM (at least 17 px)")
+    return search
+
+
+class SGBMPredictor:
+    """OpenCV SGBM with holes filled, as a predictor.
+
+    Args:
+        max_disp: search range in pixels (rounded up to a multiple of 16, kept below the image width);
+            None: :data:`DEFAULT_MAX_DISP`.
+
+    Attributes:
+        source, device, precision, notice: "OpenCV SGBM, holes filled", "cpu", None (no precision to
+            choose), None.
+    """
+
+    source = "OpenCV SGBM, holes filled"
+    device = "cpu"
+    precision = None
+    notice = None
+
+    def __init__(self, max_disp: float | None = None):
+        self.max_disp = check_max_disp(max_disp)
+
+    def predict(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None) -> Prediction:
+        """``left``, ``right``: (H, W, 3) uint8, or float in [0, 1] (rounded to uint8), RGB of one size.
+
+        Args:
+            max_disp: this pair's search range (e.g. a Middlebury scene's ``ndisp``), pixels; None: the
+                predictor's.
+
+        Returns:
+            disparity (H, W) float32 px, dense; confidence (H, W) float32, 1 where SGBM estimated, 0 where
+            filled; no normals. ``seconds``: SGBM and the filling.
+
+        Raises:
+            DataError: the views differ in size, or are too narrow for SGBM.
+        """
+        _, width = check_pair(left, right)
+        search = search_range(max_disp or self.max_disp or DEFAULT_MAX_DISP, width)
+        left, right = to_uint8(left), to_uint8(right)
+        start = time.perf_counter()
+        raw, valid = sgbm_disparity(left, right, search)
+        dense = fill_holes(raw, valid)
+        return Prediction(dense, None, valid.astype(np.float32), time.perf_counter() - start)

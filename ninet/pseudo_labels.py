@@ -1,0 +1,81 @@
+"""``ninet pseudo-normals``: run a dense teacher over KITTI and cache the fused pseudo normals (spec §5, paper §4.2).
+
+The teacher is a predictor (:mod:`ninet.predict`): OpenCV SGBM (holes filled, then a 5×5 median) or a
+ninet checkpoint (its full-resolution disparity; fp32 on the CPU unless told otherwise). Its disparity is fused with the
+sparse ground truth by :func:`ninet.data.pseudo_normals.fuse_pseudo_normals` and cached where the KITTI
+datasets read it (:func:`ninet.data.pseudo_normals.read_pseudo_normals`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+#: SGBM's search range as a teacher, pixels
+SGBM_TEACHER_MAX_DISP = 192
+
+
+def make_teacher(name: str = "sgbm", device: str = "cpu", precision: str = "fp32") -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """The dense teacher ``name`` ("sgbm" or a checkpoint path): (H, W, 3) uint8 pair → (H, W) float32 disparity, px.
+
+    Args:
+        name: "sgbm" or a ninet checkpoint.
+        device, precision: where and how a checkpoint teacher runs (SGBM: only "cpu", "fp32").
+
+    Raises:
+        CheckpointError: the checkpoint is missing or rejected.
+        ConfigError: an unknown device or precision, or another than cpu/fp32 for SGBM.
+    """
+    from ninet.errors import ConfigError
+    from ninet.predict import NetworkPredictor, SGBMPredictor
+    from ninet.runtime import check_precision, resolve_device
+
+    check_precision(precision)
+    if name == "sgbm" and (device, precision) != ("cpu", "fp32"):
+        raise ConfigError(f"--device {device} --precision {precision}: the sgbm teacher runs OpenCV on the CPU; they are for a checkpoint teacher")
+    resolve_device(device)
+    if name == "sgbm":
+        import cv2
+
+        sgbm = SGBMPredictor(SGBM_TEACHER_MAX_DISP)
+        return lambda left, right: cv2.medianBlur(sgbm.predict(left, right).disparity, 5)
+    network = NetworkPredictor.from_checkpoint(name, device=device, precision=precision)
+    return lambda left, right: network.predict(left, right).disparity
+
+
+def compute_pseudo_normals(dataset, out_dir: Path, teacher: str = "sgbm", progress: Callable[[], None] | None = None,
+                           device: str = "cpu", precision: str = "fp32") -> list[Path]:  # fmt: skip
+    """Compute and cache pseudo normals for every KITTI frame with ground truth in ``dataset``.
+
+    Args:
+        dataset: a KITTI :class:`ninet.data.base.PairDataset` (its records: ``extra["year"]``).
+        out_dir: the cache root; files go to ``out_dir/<year>/<frame>.npz``, the layout the KITTI
+            datasets read through ``@normals=out_dir`` (or by default from ``ROOT/pseudo_normals``).
+        teacher: "sgbm" or a ninet checkpoint (:func:`make_teacher`).
+        progress: called once per frame written.
+        device, precision: where and how a checkpoint teacher runs (:func:`make_teacher`).
+
+    Returns:
+        The files written.
+    """
+    from ninet import io
+    from ninet.data.base import read_gt_disparity
+    from ninet.data.pseudo_normals import fuse_pseudo_normals, write_pseudo_normals
+
+    teach = make_teacher(teacher, device, precision)
+    label = teacher if teacher == "sgbm" else f"checkpoint:{teacher}"
+    written = []
+    for record in dataset.records:
+        if record.disparity is None:
+            continue
+        left, right = io.read_image(record.left), io.read_image(record.right)
+        sparse, valid = read_gt_disparity(record)
+        fused = fuse_pseudo_normals(teach(left, right), sparse, valid)
+        path = out_dir / record.extra["year"] / f"{record.left.stem}.npz"
+        write_pseudo_normals(path, fused, label)
+        written.append(path)
+        if progress:
+            progress()
+    return written
