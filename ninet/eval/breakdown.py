@@ -340,7 +340,9 @@ class BreakdownRun:
         return breakdown_picture(title, self.breakdowns, self.examples[:examples], **layout)
 
     def write_picture(self, path: str | Path, title: str, **options: Any) -> Path:
-        """Write :meth:`picture` (``options``: its ``examples``, ``width``, ``cell_height``) as a PNG, parent folders created.
+        """Write :meth:`picture` (``options``: its ``examples``, ``width``, ``cell_height``) as a PNG.
+
+        Parent folders are created.
 
         Raises:
             DataError: not a .png path, or it cannot be written.

@@ -122,7 +122,9 @@ def _shares(counts: Sequence[int]) -> list[float | None]:
     return [100.0 * c / total if total else None for c in counts]
 
 
-def _trimmed(labels: list[str], series: dict[str, list[float | None]]) -> tuple[list[str], dict[str, list[float | None]]]:
+def _trimmed(
+    labels: list[str], series: dict[str, list[float | None]]
+) -> tuple[list[str], dict[str, list[float | None]]]:
     """Histogram bins without the leading and trailing ones that are empty in every series (wider bars)."""
     used = [i for i in range(len(labels)) if any(vs[i] for vs in series.values())]
     if not used:
@@ -169,9 +171,8 @@ def breakdown_charts(breakdowns: Mapping[str, Mapping[str, Any]], width: int = 9
         for m, b in breakdowns.items()
         if b["fit"]["a"] is not None
     )
-    charts.append(
-        bar_chart(*_trimmed(_range_labels(edges), disparities), "% of pixels by disparity (px)", fits, size, colors=colors)
-    )
+    groups, bars = _trimmed(_range_labels(edges), disparities)
+    charts.append(bar_chart(groups, bars, "% of pixels by disparity (px)", fits, size, colors=colors))
     return charts
 
 

@@ -181,3 +181,15 @@ def test_breakdown_table_has_the_methods_side_by_side():
     text = console.export_text()
     assert "error breakdown: network vs sgbm" in text and "gt px >128" in text and "left_band" in text
     assert "26.7" in text  # the 0-8 bin's share, % (4 of 15 pixels)
+
+
+def test_bar_chart_heights_are_proportional_to_the_values():
+    from ninet.viz.breakdown import bar_chart
+    from ninet.viz.plot import PALETTE
+
+    chart = bar_chart(["a", "b"], {"s": [40.0, 80.0]}, size=(400, 600), values=False)
+    blue = (chart == np.array(PALETTE[0], np.uint8)).all(-1)
+    blue[:60] = False  # the legend swatch, above the plot
+    columns = blue.sum(0)
+    first, second = columns[: chart.shape[1] // 2].max(), columns[chart.shape[1] // 2 :].max()
+    assert first > 50 and second == pytest.approx(2 * first, abs=2)  # the y axis starts at 0
