@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import datetime
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from ninet_cli._util import console, err_console, plural
+
+if TYPE_CHECKING:
+    from rich.progress import Progress
 
 
 def _fmt(value: float | None) -> str:
@@ -39,7 +41,9 @@ class TrainingProgress:
     def __init__(self, label: str = "training", plain: bool | None = None):
         self.plain = not (console.is_terminal and err_console.is_terminal) if plain is None else plain
         self.progress: Progress | None = None
-        if not self.plain:
+        if not self.plain:  # rich.progress is imported here: ``ninet --help`` does not pay for it
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
             columns = (TextColumn(label), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[stats]}"),
                        TimeElapsedColumn(), TimeRemainingColumn())  # fmt: skip
             self.progress = Progress(*columns, console=err_console)
