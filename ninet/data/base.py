@@ -73,6 +73,28 @@ def right_view_disparity(record: PairRecord) -> Path | None:
     return right if right.exists() else None
 
 
+def drive_records(
+    drive: Path, lefts: dict[str, Path], rights: dict[str, Path], calib: Path, missing: Callable[[str, Path], Path]
+) -> tuple[list[PairRecord], list[str]]:
+    """Pair one recorded drive's views by frame key into unlabelled records, and name the unpaired frames.
+
+    Args:
+        drive: the drive folder (its name prefixes each record's name, ``drive/frame``).
+        lefts, rights: frame key → image path of each view.
+        calib: the drive's calibration file, named in each record's ``extra`` where it exists.
+        missing: ``missing(frame, present)`` → the path the absent view of ``frame`` should have had.
+    """
+    problems = [f"{missing(frame, p)}: missing left view of {p}" for frame, p in rights.items() if frame not in lefts]
+    records = []
+    for frame, left in lefts.items():
+        if frame not in rights:
+            problems.append(f"{missing(frame, left)}: missing right view of {left}")
+            continue
+        extra = {"drive": drive.name, "calib": str(calib) if calib.is_file() else None}
+        records.append(PairRecord(left=left, right=rights[frame], name=f"{drive.name}/{Path(frame).stem}", extra=extra))
+    return records, problems
+
+
 def select_split(records: list[PairRecord], split: str, splits: tuple[str, ...], where: str) -> list[PairRecord]:
     """The records of ``split`` ("all": every record) of a layout whose splits are ``splits``.
 

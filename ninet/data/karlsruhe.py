@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ninet.data.base import PairDataset, PairRecord, Transform, select_split
+from ninet.data.base import PairDataset, PairRecord, Transform, drive_records, select_split
 from ninet.errors import DataError
 
 SPLITS = ("all",)
@@ -24,22 +24,12 @@ def scan_karlsruhe(root: Path) -> tuple[list[PairRecord], list[str]]:
         raise DataError(f"{root}: no I1_NNNNNN.png / I2_NNNNNN.png pairs (not a Karlsruhe sequence folder)")
     records, problems = [], []
     for drive in drives:
-        calib = drive / "calib.txt"
         lefts = {p.name[3:]: p for p in sorted(drive.glob("I1_*.png"))}
         rights = {p.name[3:]: p for p in sorted(drive.glob("I2_*.png"))}
-        problems += [f"{drive / ('I1_' + frame)}: missing left view of {p}" for frame, p in rights.items() if frame not in lefts]
-        for frame, left in lefts.items():
-            if frame not in rights:
-                problems.append(f"{drive / ('I2_' + frame)}: missing right view of {left}")
-                continue
-            records.append(
-                PairRecord(
-                    left=left,
-                    right=rights[frame],
-                    name=f"{drive.name}/{Path(frame).stem}",
-                    extra={"drive": drive.name, "calib": str(calib) if calib.is_file() else None},
-                )
-            )
+        other = lambda frame, present: drive / (("I2_" if present.name.startswith("I1_") else "I1_") + frame)
+        found, missed = drive_records(drive, lefts, rights, drive / "calib.txt", other)
+        records += found
+        problems += missed
     return records, problems
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ninet.data.base import PairDataset, PairRecord, Transform, select_split
+from ninet.data.base import PairDataset, PairRecord, Transform, drive_records, select_split
 from ninet.data.folder import images_by_stem
 from ninet.errors import DataError
 
@@ -26,21 +26,13 @@ def scan_kitti_raw(root: Path) -> tuple[list[PairRecord], list[str]]:
         raise DataError(f"{root}: no <drive>_sync/{LEFT}/data/ folder (not a KITTI raw layout)")
     records, problems = [], []
     for drive in drives:
-        calib = drive.parent / "calib_cam_to_cam.txt"
         right_dir = drive / RIGHT / "data"
         rights = images_by_stem(right_dir) if right_dir.is_dir() else {}
-        for stem, left in images_by_stem(drive / LEFT / "data").items():
-            if stem not in rights:
-                problems.append(f"{right_dir / left.name}: missing right view of {left}")
-                continue
-            records.append(
-                PairRecord(
-                    left=left,
-                    right=rights[stem],
-                    name=f"{drive.name}/{stem}",
-                    extra={"drive": drive.name, "calib": str(calib) if calib.is_file() else None},
-                )
-            )
+        lefts = images_by_stem(drive / LEFT / "data")
+        other = lambda frame, present: (right_dir if present.parent.parent.name == LEFT else drive / LEFT / "data") / present.name
+        found, missed = drive_records(drive, lefts, rights, drive.parent / "calib_cam_to_cam.txt", other)
+        records += found
+        problems += missed
     return records, problems
 
 
