@@ -94,7 +94,7 @@ def train_command(
     resume: Annotated[Optional[Path], typer.Option(
         help="Continue this run folder from its last checkpoint, with its own config (only --steps may be given).",
     )] = None,  # fmt: skip
-    init: Annotated[Optional[Path], typer.Option(help="Start from these weights (a ninet checkpoint of the same variant).")] = None,
+    init: Annotated[Optional[Path], typer.Option(help="Start from these weights; without --variant/--width the model is the one the checkpoint describes.")] = None,
     milestones: Annotated[Optional[str], typer.Option(help="lr milestones as fractions of the run, e.g. 0.5,0.75,0.9.")] = None,
     max_bad_steps: Annotated[int, typer.Option(help="Stop (exit 3) after this many consecutive non-finite steps.", min=1)] = 10,
 ) -> int:
@@ -117,9 +117,11 @@ def train_command(
     explicit = lambda key, value: value if key in given else None  # noqa: E731  (else the preset's, or the config's)
     crop_hw = parse_crop(crop) if "crop" in given else None
     if init is not None:
-        from ninet.checkpoint import read_metadata
+        from ninet.checkpoint import read_config
 
-        read_metadata(init)  # a missing or foreign file → one line naming it, before anything is created
+        checkpoint_model = read_config(init)  # a missing or foreign file → one line naming it, before anything is created
+        if "variant" not in given and "width" not in given:
+            model = checkpoint_model  # the architecture the weights were trained as (its config, old defaults included)
     length = steps if "steps" in given or not ("epochs" in given or preset) else None
     config = TrainConfig.with_preset(
         preset, model=model, data=data, val=val, epochs=epochs, steps=length, batch_size=explicit("batch_size", batch_size),

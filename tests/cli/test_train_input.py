@@ -6,6 +6,7 @@ nothing changed).
 """
 
 import hashlib
+import json
 import os
 
 import pytest
@@ -205,3 +206,14 @@ def test_ablate_checks_its_options_and_outputs_before_training(tmp_path, capsys,
     out = [] if "--out" in args else ["--out", str(tmp_path / "ablation")]
     refused(capsys, ["ablate", "--variants", "baseline", "--budget", "1", *out, *args], *fragments)
     assert snapshot(tmp_path) == before
+
+
+def test_init_without_variant_trains_the_checkpoints_own_architecture(tmp_path, capsys):
+    """``--init W`` alone builds the model W describes, old defaults included (the bundled model's case)."""
+    legacy = ninet.create_model("baseline", width=0.125, deformable_hourglass=True, attention_map="channel")
+    weights = ninet.save_checkpoint(tmp_path / "old.safetensors", legacy)
+    out = tmp_path / "runs"
+    args = [a for a in TINY if a not in ("--width", "0.125")]
+    assert main(["train", *args, "--steps", "1", "--init", str(weights), "--out", str(out), "--name", "r"]) == 0, capsys.readouterr().err
+    config = json.loads((out / "r" / "config.json").read_text())["train"]["model"]
+    assert (config["name"], config["width"], config["deformable_hourglass"]) == ("baseline", 0.125, True)
