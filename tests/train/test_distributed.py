@@ -138,11 +138,14 @@ def test_replicas_hold_identical_weights(runs):
 
 
 def test_replicas_match_the_single_process_run(runs):
+    """Equal to 1 % of one Adam step (lr 1e-3): the all-reduce sums a gradient in another order than
+    the batch-2 backward, and Adam's g/√v turns that last-bit difference into up to ~1e-5 where
+    a gradient is near 0. A wrong sample, loss or reduction moves most weights by ~lr instead."""
     ddp, single = runs.weights[0], runs.single_weights
     assert ddp.keys() == single.keys()
     for key in single:
         if single[key].is_floating_point():
-            torch.testing.assert_close(ddp[key], single[key], rtol=1e-4, atol=1e-6, msg=lambda m, k=key: f"{k}: {m}")
+            torch.testing.assert_close(ddp[key], single[key], rtol=1e-4, atol=1e-5, msg=lambda m, k=key: f"{k}: {m}")
         else:
             assert torch.equal(ddp[key], single[key]), key
     # and training moved them: equality is not that of two untouched initialisations

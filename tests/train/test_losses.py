@@ -182,6 +182,22 @@ def test_balanced_confidence_loss_with_one_class_or_none():
     assert loss.item() == 0.0 and torch.equal(c.grad, torch.zeros_like(c))
 
 
+def test_balanced_confidence_loss_of_a_batch_is_the_mean_of_its_images():
+    """Data-parallel ranks average per-rank losses: the balanced mean must be per image to match."""
+    target = _map([[10.0] * 4])
+    one = (_map([[10.1, 13.0, 14.0, 7.0]]), _map([[0.8, 0.6, 0.3, 0.1]]))  # 1 right, 3 wrong
+    two = (_map([[10.1, 10.2, 10.3, 17.0]]), _map([[0.4, 0.5, 0.9, 0.7]]))  # 3 right, 1 wrong
+    valid = torch.ones(1, 1, 1, 4, dtype=torch.bool)
+    each = [confidence_loss(c, p, target, valid, balanced=True).item() for p, c in (one, two)]
+    # by hand: ½·0.2 + ½·(0.6+0.3+0.1)/3 and ½·(0.6+0.5+0.1)/3 + ½·0.7
+    assert each == pytest.approx([0.1 + 1 / 6, 0.2 + 0.35])
+    batch = confidence_loss(
+        torch.cat([one[1], two[1]]), torch.cat([one[0], two[0]]), torch.cat([target] * 2),
+        torch.cat([valid] * 2), balanced=True,
+    )  # fmt: skip
+    assert batch.item() == pytest.approx(sum(each) / 2)
+
+
 def test_the_confidence_term_rates_the_disparity_the_head_saw():
     """c_s is predicted for the disparity entering scale s; the final d_s (after propagation and
     residual) is another disparity, and its error must not label c_s."""
