@@ -79,3 +79,57 @@ def compute_pseudo_normals(dataset, out_dir: Path, teacher: str = "sgbm", progre
         if progress:
             progress()
     return written
+
+
+def compute_proxies(spec: str, out_dir: Path, max_disp: int = SGBM_TEACHER_MAX_DISP,
+                    progress: Callable[[], None] | None = None) -> list[dict]:  # fmt: skip
+    """SGBM proxies (:mod:`ninet.data.proxies`) for every pair of ``spec``, written as a proxy folder.
+
+    Args:
+        spec: a dataset spec (one or several, comma-joined); every pair is used, with or without ground truth.
+        out_dir: the proxy folder: ``<dataset>/<NNNNN>_<name>.png`` per pair and the index.
+        max_disp: SGBM's search range, pixels.
+        progress: called once per pair done.
+
+    Returns:
+        One row per dataset of the spec: ``dataset``, ``pairs``, ``density`` (% of pixels with a proxy),
+        and where the pairs have ground truth, the proxies' quality on it: ``coverage`` (% of the
+        ground-truth pixels that have a proxy), ``epe`` (px) and ``bad2`` (%) over those pixels.
+    """
+    import torch
+
+    from ninet.data.proxies import sgbm_proxy, write_index
+    from ninet.data.spec import StereoConcat, open_dataset
+    from ninet.eval import MetricAccumulator
+    from ninet.io import write_kitti_disparity
+
+    dataset = open_dataset(spec, split="all")
+    parts = dataset.datasets if isinstance(dataset, StereoConcat) else [dataset]
+    pairs, rows = [], []
+    for part in parts:
+        quality, kept, pixels, gt_pixels, gt_kept = MetricAccumulator(), 0, 0, 0, 0
+        for i, record in enumerate(part.records):
+            arrays = part.load_arrays(i)
+            disparity, mask = sgbm_proxy(arrays["left"], arrays["right"], max_disp)
+            name = f"{part.name}/{i:05d}_{''.join(c if c.isalnum() or c in '-_' else '_' for c in record.left.stem)}.png"
+            write_kitti_disparity(out_dir / name, disparity, mask)
+            pairs.append({"dataset": part.name, "name": record.name or record.left.stem, "left": str(record.left.resolve()),
+                          "right": str(record.right.resolve()), "proxy": name, "density": float(mask.mean())})  # fmt: skip
+            kept, pixels = kept + int(mask.sum()), pixels + mask.size
+            if "disparity" in arrays:
+                valid = arrays["valid"]
+                gt_pixels, gt_kept = gt_pixels + int(valid.sum()), gt_kept + int((valid & mask).sum())
+                as_map = lambda a: torch.from_numpy(np.ascontiguousarray(a))[None, None]  # noqa: E731
+                quality.update(as_map(disparity), as_map(arrays["disparity"]), as_map(valid & mask))
+            if progress:
+                progress()
+        row = {"dataset": part.name, "pairs": len(part.records), "density": 100.0 * kept / max(pixels, 1)}
+        if gt_pixels:
+            metrics = quality.compute()
+            row.update(coverage=100.0 * gt_kept / gt_pixels, epe=metrics["epe"], bad2=metrics["bad2"])
+        rows.append(row)
+    from ninet.data.proxies import LR_MAX_DIFF_PX
+
+    teacher = {"method": "OpenCV SGBM + left-right check", "max_disp": max_disp, "lr_max_diff_px": LR_MAX_DIFF_PX, "spec": spec}
+    write_index(out_dir, {**teacher, "quality": rows}, pairs)
+    return rows

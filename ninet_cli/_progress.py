@@ -89,7 +89,10 @@ class TrainingProgress:
         )
 
     def validated(self, row: dict[str, Any]) -> None:
-        self.print(f"step {row['step']}: val EPE {_fmt(row['epe'])}  bad-1 {_fmt(row['bad1'])} %  bad-3 {_fmt(row['bad3'])} %")
+        sets = "".join(f"\n  {label}: EPE {_fmt(m['epe'])}  bad-2 {_fmt(m['bad2'])} %" for label, m in row.get("sets", {}).items())
+        mean = "mean " if sets else ""
+        self.print(f"step {row['step']}: val {mean}EPE {_fmt(row['epe'])}  bad-2 {_fmt(row.get('bad2'))} %"
+                   f"  bad-3 {_fmt(row['bad3'])} %{sets}")  # fmt: skip
 
     def note(self, text: str) -> None:
         (self.progress.console if self.progress is not None else err_console).print(f"[yellow]{escape(text)}[/]")

@@ -11,7 +11,7 @@ import typer
 from ninet.config import DEFAULT_WIDTH
 from ninet.errors import ConfigError, DataError
 from ninet.registry import DEFAULT_VARIANT
-from ninet.train.config import DEFAULT_STEPS, PRESETS, TrainConfig
+from ninet.train.config import DEFAULT_STEPS, PRESETS, SELECT_METRICS, TrainConfig
 from ninet_cli._progress import TrainingProgress
 from ninet_cli._util import Device, Precision, console, err_console, parse_size, plural
 
@@ -19,6 +19,7 @@ from ninet_cli._util import Device, Precision, console, err_console, parse_size,
 DIVERGED_EXIT = 3
 
 _SCENEFLOW = PRESETS["sceneflow"]
+_METRIC_NAMES = {"bad1": "bad-1", "bad2": "bad-2", "bad3": "bad-3", "d1": "D1", "epe": "EPE"}
 _CROP = f"{TrainConfig.crop[0]}x{TrainConfig.crop[1]}"
 
 
@@ -30,6 +31,25 @@ def given_options(ctx: typer.Context) -> dict[str, str]:
         if source is not None and source.name in ("COMMANDLINE", "ENVIRONMENT"):
             given[param.name] = param.opts[0]
     return given
+
+
+def parse_assignments(items: list[str], option: str = "--set") -> dict[str, object]:
+    """``["a=1", "b=true", "c=nlspn"]`` → ``{"a": 1, "b": True, "c": "nlspn"}``: JSON scalars, else text."""
+    import json
+
+    values: dict[str, object] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"{option} '{item}': expected KEY=VALUE")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        if isinstance(value, (list, dict)) or value is None:
+            raise ConfigError(f"{option} '{item}': VALUE must be a number, true/false or text")
+        values[key.strip()] = value
+    return values
 
 
 def parse_crop(text: str, option: str = "--crop") -> tuple[int, int]:
@@ -59,7 +79,12 @@ def run_training(job: TrainConfig | Path, steps: int | None = None) -> int:
     if result.status == "interrupted":
         console.print(result.message)
         return 0
-    best = f", best val EPE {result.best_epe:.3f} px" if result.best_epe is not None else ""
+    best = ""
+    if result.best_score is not None:
+        select = result.info.get("select", "bad2")
+        unit = "px" if select == "epe" else "%"
+        epe = f" (EPE {result.best_epe:.3f} px)" if select != "epe" and result.best_epe is not None else ""
+        best = f", best val {_METRIC_NAMES.get(select, select)} {result.best_score:.3f} {unit}{epe}"
     console.print(f"done: {plural(result.step, 'step')}{best}, {result.skipped_steps} skipped; checkpoints in {result.run_dir}")
     return 0
 
@@ -68,7 +93,12 @@ def train_command(
     ctx: typer.Context,
     variant: Annotated[str, typer.Option(help="Variant name (ninet variants).")] = DEFAULT_VARIANT,
     data: Annotated[str, typer.Option(help="Dataset spec(s), comma-joined; default synthetic scenes.")] = "synth",
-    val: Annotated[Optional[str], typer.Option(help="Validation dataset spec (default: held-out synthetic).")] = None,
+    val: Annotated[Optional[list[str]], typer.Option(
+        help="Validation dataset spec; repeat for several, each logged apart (default: held-out synthetic scenes).",
+    )] = None,  # fmt: skip
+    select: Annotated[str, typer.Option(
+        help=f"The validation metric whose mean over the --val sets picks best.safetensors: {', '.join(SELECT_METRICS)}.",
+    )] = TrainConfig.select,  # fmt: skip
     epochs: Annotated[Optional[float], typer.Option(help="Run length in epochs, instead of the --steps default.")] = None,
     steps: Annotated[int, typer.Option(
         help=f"Run length: the total number of optimiser steps (wins over --epochs). The default, {DEFAULT_STEPS},"
@@ -96,6 +126,10 @@ def train_command(
     )] = None,  # fmt: skip
     init: Annotated[Optional[Path], typer.Option(help="Start from these weights; without --variant/--width the model is the one the checkpoint describes.")] = None,
     milestones: Annotated[Optional[str], typer.Option(help="lr milestones as fractions of the run, e.g. 0.5,0.75,0.9.")] = None,
+    set_: Annotated[Optional[list[str]], typer.Option("--set", help=(
+        "A model option KEY=VALUE (a field of the variant's config, e.g. propagation_clamp=true); repeat for"
+        " several. With --init, options that add or reshape weights fail to load."
+    ))] = None,  # fmt: skip
     max_bad_steps: Annotated[int, typer.Option(help="Stop (exit 3) after this many consecutive non-finite steps.", min=1)] = 10,
 ) -> int:
     """Train a variant; writes runs/NAME/ (config, metrics.jsonl, checkpoints, curves and prediction PNGs).
@@ -122,15 +156,30 @@ def train_command(
         checkpoint_model = read_config(init)  # a missing or foreign file → one line naming it, before anything is created
         if "variant" not in given and "width" not in given:
             model = checkpoint_model  # the architecture the weights were trained as (its config, old defaults included)
+    if set_:
+        model = model.replace(**parse_assignments(set_))
     length = steps if "steps" in given or not ("epochs" in given or preset) else None
     config = TrainConfig.with_preset(
-        preset, model=model, data=data, val=val, epochs=epochs, steps=length, batch_size=explicit("batch_size", batch_size),
+        preset, model=model, data=data, val=tuple(val or ()), select=select, epochs=epochs, steps=length, batch_size=explicit("batch_size", batch_size),
         crop=crop_hw, lr=explicit("lr", lr), precision=precision, device=device, workers=workers, seed=seed,
         freeze_bn=freeze_bn, checkpoint_every=checkpoint_every, log_every=log_every, val_every=val_every, out=out,
         name=name, init_checkpoint=str(init) if init is not None else None, milestones=parse_milestones(milestones),
         max_bad_steps=max_bad_steps,
     )  # fmt: skip
+    _warn_about_roles(config)
     return run_training(config)
+
+
+def _warn_about_roles(config: TrainConfig) -> None:
+    """A warning line for each test folder of the fixtures that a run would train or select on."""
+    from ninet.data.roles import spec_roles
+
+    for option, specs in (("--data", (config.data,)), ("--val", config.val)):
+        for spec in specs:
+            for folder, role in spec_roles(spec).items():
+                if role == "test":
+                    err_console.print(f"[yellow]warning:[/] {option} {spec}: '{folder}' is a test folder of the fixtures"
+                                      " (report only): numbers on it after this run are no longer held out")  # fmt: skip
 
 
 def parse_milestones(text: str | None) -> tuple[float, ...] | None:

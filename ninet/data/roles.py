@@ -86,4 +86,38 @@ def role_of(path: str | os.PathLike, root: str | os.PathLike) -> str | None:
     path, root = Path(path).resolve(), Path(root).resolve()
     inside = [folder for folder in FOLDERS if path == root / folder or root / folder in path.parents]
     return FOLDERS[max(inside, key=len)].role if inside else None
+
+
+def spec_roles(spec: str) -> dict[str, str]:
+    """The listed folders a dataset spec reads, by their roles: ``{folder: role}`` for each path of
+    ``spec`` that lies in (or is) a folder of :data:`FOLDERS` under any root (matched by the folder's
+    name, e.g. ``…/kitti2015``); a path of no listed folder adds nothing. A ``proxy:DIR`` spec has
+    the roles of the spec its proxies were made from.
+
+    >>> spec_roles("kitti2015:/data/kitti2015@training")
+    {'kitti2015': 'test'}
+    """
+    from ninet.data.spec import parse_specs
+
+    found = {}
+    for parsed in parse_specs(spec):
+        if parsed.kind == "proxy":  # the pairs the proxies were made of
+            from ninet.data.proxies import read_index
+
+            try:
+                found.update(spec_roles(read_index(Path(parsed.paths[0]))["teacher"]["spec"]))
+            except (DataError, KeyError, TypeError):
+                pass  # an unreadable index is refused where the data is opened
+            continue
+        for path in parsed.paths:
+            path = Path(path)
+            for root in path.parents:
+                role = role_of(path, root)
+                if role is not None:
+                    folder = max((f for f in FOLDERS if path == root / f or root / f in path.parents), key=len)
+                    found[folder] = role
+                    break
+    return found
+
+
 test_specs.__test__ = False  # a role, not a pytest test, wherever it is imported

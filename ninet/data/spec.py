@@ -5,7 +5,8 @@
     sceneflow:/data/sceneflow@final@test   kitti2015:/data/kitti15@noc      kitti:/data/k12,/data/k15
     middlebury:/data/MiddEval3@Q           folder:/data/pairs               folder:/data@left=*_L.png@right=*_R.png
     drivingstereo:/data/drivingstereo      eth3d:/data/eth3d                karlsruhe:/data/karlsruhe
-    kitti_raw:/data/kitti_raw              synth          synth:2000        synth:500@320x640@textures=/photos@seed=7
+    kitti_raw:/data/kitti_raw              proxy:/runs/proxies (``ninet proxies``: SGBM proxies as ground truth)
+    synth          synth:2000        synth:500@320x640@textures=/photos@seed=7
 
 Options: a split (``train``, ``val``, ``test``, ``training``, ``all``), then per kind: Scene Flow
 ``clean``/``final``; KITTI ``occ``/``noc`` and ``normals=DIR`` (pseudo-normal cache); Middlebury
@@ -33,11 +34,11 @@ from ninet.errors import DataError
 
 KINDS = (
     "sceneflow", "kitti2012", "kitti2015", "kitti", "middlebury", "folder",
-    "drivingstereo", "eth3d", "karlsruhe", "kitti_raw", "synth",
+    "drivingstereo", "eth3d", "karlsruhe", "kitti_raw", "proxy", "synth",
 )  # fmt: skip
 SPLIT_WORDS = ("train", "val", "test", "training", "all")
 #: kinds whose spec names one folder read whole (module docstring); their loader takes ``(root, split)``
-WHOLE_FOLDER_KINDS = ("middlebury", "drivingstereo", "eth3d", "karlsruhe", "kitti_raw")
+WHOLE_FOLDER_KINDS = ("middlebury", "drivingstereo", "eth3d", "karlsruhe", "kitti_raw", "proxy")
 #: the split each kind is evaluated on when none is given: Scene Flow's official TEST, KITTI's held-out
 #: ``val``, synth's held-out seeds; the whole folder elsewhere
 NATURAL_SPLITS = {
@@ -108,7 +109,7 @@ def _check_options(spec: DatasetSpec, flags: tuple[str, ...], keys: tuple[str, .
 
 def open_spec(spec: DatasetSpec, split: str = "train", transform: Transform | None = None, seed: int = 0) -> Dataset:
     """The dataset a parsed spec names (``split`` unless the spec states one)."""
-    from ninet.data import drivingstereo, eth3d, folder, karlsruhe, kitti, kitti_raw, middlebury, sceneflow
+    from ninet.data import drivingstereo, eth3d, folder, karlsruhe, kitti, kitti_raw, middlebury, proxies, sceneflow
     from ninet.data.synth import dataset as synth_dataset
 
     split = spec.split or split
@@ -127,10 +128,10 @@ def open_spec(spec: DatasetSpec, split: str = "train", transform: Transform | No
     if spec.kind == "middlebury":
         _check_options(spec, ("F", "H", "Q", "perfect", "imperfect"), ())
         return middlebury.middlebury(spec.paths[0], _flag(spec, ("F", "H", "Q"), None), _flag(spec, ("perfect", "imperfect"), None), transform, seed)
-    if spec.kind in ("drivingstereo", "eth3d", "karlsruhe", "kitti_raw"):
+    if spec.kind in ("drivingstereo", "eth3d", "karlsruhe", "kitti_raw", "proxy"):
         _check_options(spec, (), ())
-        loader = {"drivingstereo": drivingstereo.drivingstereo, "eth3d": eth3d.eth3d,
-                  "karlsruhe": karlsruhe.karlsruhe, "kitti_raw": kitti_raw.kitti_raw}[spec.kind]  # fmt: skip
+        loader = {"drivingstereo": drivingstereo.drivingstereo, "eth3d": eth3d.eth3d, "karlsruhe": karlsruhe.karlsruhe,
+                  "kitti_raw": kitti_raw.kitti_raw, "proxy": proxies.proxies}[spec.kind]  # fmt: skip
         return loader(spec.paths[0], spec.split or "all", transform, seed)
     if spec.kind == "folder":
         _check_options(spec, (), ("left", "right", "disp"))

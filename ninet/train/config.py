@@ -19,6 +19,8 @@ from ninet.errors import ConfigError, NinetError
 from ninet.registry import DEFAULT_VARIANT, get_config
 
 PRECISIONS = ("auto", "fp32", "bf16", "fp16")
+#: validation metrics that may pick ``best.safetensors`` (the mean over the val sets; lower is better)
+SELECT_METRICS = ("bad2", "epe", "bad1", "bad3", "d1")
 DEVICES = ("auto", "cpu", "cuda")
 
 #: the length of a ``ninet train`` run that names neither ``--steps``, ``--epochs`` nor a preset:
@@ -53,9 +55,12 @@ class TrainConfig:
     model: NINetConfig = field(default_factory=lambda: get_config(DEFAULT_VARIANT))
     #: dataset spec(s) to train on; the default is synthetic scenes generated on the fly
     data: str = "synth"
-    #: dataset spec to validate on; None: a fixed held-out synthetic set (or the data's val split)
-    val: str | None = None
+    #: dataset specs to validate on, each scored apart; empty: a fixed held-out synthetic set (or the
+    #: data's val split). At most ``val_count`` pairs of each, evenly spaced through it
+    val: tuple[str, ...] = ()
     val_count: int = 8
+    #: the validation metric whose mean over the val sets picks best.safetensors (lower is better)
+    select: str = "bad2"
     #: run length: ``steps`` wins over ``epochs``; neither → 1 epoch (the CLI's default is DEFAULT_STEPS)
     steps: int | None = None
     epochs: float | None = None
@@ -92,6 +97,7 @@ class TrainConfig:
         if not isinstance(self.model, NINetConfig):
             raise ConfigError(f"TrainConfig.model must be a NINetConfig, got {type(self.model).__name__}")
         self.crop = tuple(self.crop)
+        self.val = (self.val,) if isinstance(self.val, str) else tuple(self.val or ())
         self.milestones, self.lr_factors, self.betas = tuple(self.milestones), tuple(self.lr_factors), tuple(self.betas)
         problem = self.problem()
         if problem is not None:
@@ -112,6 +118,10 @@ class TrainConfig:
         for option, (value, least) in counts.items():
             if value is not None and (not _is_int(value) or value < least):
                 return f"{option} must be a whole number ≥ {least}, got {value}"
+        if not all(isinstance(v, str) and v.strip() for v in self.val):
+            return f"--val takes dataset specs, got {list(self.val)}"
+        if self.select not in SELECT_METRICS:
+            return f"--select must be one of {', '.join(SELECT_METRICS)}, got '{self.select}'"
         if not _positive(self.lr):
             return f"--lr must be a finite number > 0, got {self.lr}"
         if self.epochs is not None and not _positive(self.epochs):
@@ -147,8 +157,9 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> "TrainConfig":
-        """The inverse of :meth:`to_dict` (a model config of an earlier ninet gets its legacy defaults)."""
-        return cls(**{**values, "model": NINetConfig.from_stored(values["model"])})
+        """The inverse of :meth:`to_dict` (a model config of an earlier ninet gets its legacy defaults;
+        a run from before ``select`` keeps choosing its best checkpoint by EPE, as it started)."""
+        return cls(**{"select": "epe", **values, "model": NINetConfig.from_stored(values["model"])})
 
     def save(self, path: Path, **extra: Any) -> None:
         """Write ``{"train": to_dict(), **extra}`` as JSON."""

@@ -29,16 +29,27 @@ def open_train_set(config: TrainConfig) -> Dataset:
     return dataset
 
 
-def open_val_set(config: TrainConfig) -> Subset:
-    """At most ``config.val_count`` pairs: ``config.val``, else the data's val split, else held-out synthetic scenes."""
+def open_val_sets(config: TrainConfig) -> dict[str, Subset]:
+    """The validation sets of a run by label: each of ``config.val``, else the data's val split, else
+    held-out synthetic scenes; at most ``config.val_count`` pairs of each, evenly spaced through it
+    (a whole-folder set such as Middlebury 2005/2006 is read in scene order).
+
+    Raises:
+        DataError: a val spec that cannot be read, or has no pair with ground truth.
+    """
     from ninet.data.spec import open_dataset
     from ninet.data.synth.dataset import SyntheticDataset
 
     c = config
     if c.val:
-        dataset = open_dataset(c.val, split="val")
+        sets = {}
+        for spec in c.val:
+            dataset = open_dataset(spec, split="val")
+            if len(dataset) == 0:
+                raise DataError(f"--val {spec}: no pairs")
+            sets[spec_label(spec, c.val)] = dataset
     elif c.data.startswith("synth"):
-        dataset = SyntheticDataset(c.val_count, *c.crop, validation=True)
+        sets = {"synth": SyntheticDataset(c.val_count, *c.crop, validation=True)}
     else:
         try:
             dataset = open_dataset(c.data, split="val")
@@ -46,4 +57,34 @@ def open_val_set(config: TrainConfig) -> Subset:
             dataset = SyntheticDataset(c.val_count, *c.crop, validation=True)
         if len(dataset) == 0:
             dataset = SyntheticDataset(c.val_count, *c.crop, validation=True)
-    return Subset(dataset, range(min(len(dataset), c.val_count)))
+        sets = {spec_label(c.data, (c.data,)): dataset}
+    return {label: Subset(data, evenly_spaced(len(data), c.val_count)) for label, data in sets.items()}
+
+
+def evenly_spaced(n: int, k: int) -> list[int]:
+    """``min(n, k)`` indices spread evenly over ``range(n)``, the first one 0.
+
+    >>> evenly_spaced(10, 4), evenly_spaced(3, 8)
+    ([0, 2, 5, 7], [0, 1, 2])
+    """
+    k = min(n, k)
+    return [i * n // k for i in range(k)]
+
+
+def spec_label(spec: str, specs: tuple[str, ...]) -> str:
+    """A short name for ``spec`` in logs: its first folder's name (``drivingstereo``), or the spec
+    itself where that name is not unique among ``specs``.
+
+    >>> spec_label("middlebury:/data/middlebury2005_2006", ("middlebury:/data/middlebury2005_2006",))
+    'middlebury2005_2006'
+    """
+
+    def short(text: str) -> str:
+        if text.split(":", 1)[0].split("@", 1)[0] == "synth":
+            return "synth"
+        body = text.split(":", 1)[1] if ":" in text else text
+        path = body.split("@", 1)[0].split(",", 1)[0].rstrip("/")
+        return path.rsplit("/", 1)[-1] or text
+
+    names = [short(s) for s in specs]
+    return short(spec) if names.count(short(spec)) == 1 else spec

@@ -83,12 +83,6 @@ def _masked_mean(values: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
     return (values * weight).sum() / torch.where(total > 0, total, torch.ones_like(total))
 
 
-def _masked_mean_per_image(values: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
-    """(B,) Σ w·v / Σ w over each image, exactly 0 for an image where Σ w = 0."""
-    total = weight.flatten(1).sum(1)
-    return (values * weight).flatten(1).sum(1) / torch.where(total > 0, total, torch.ones_like(total))
-
-
 def disparity_loss(pred: torch.Tensor, target: torch.Tensor, valid: torch.Tensor, beta: float = 1.0) -> torch.Tensor:
     """L_d^s: SmoothL1 between predicted and ground-truth disparity, mean over valid pixels (§10).
 
@@ -174,10 +168,11 @@ def confidence_loss(
 
         L_c = mean_valid( max(1 − c, 0)·[|Δ| < C1] + max(c, 0)·[|Δ| > C2] ),  Δ = d − d_gt
 
-    or, ``balanced``, each class half in each image, then the mean over the batch:
-    mean_b[ ½ mean_{|Δ| < C1} max(1 − c, 0) + ½ mean_{|Δ| > C2} max(c, 0) ]. Per image, so that
-    the loss of a batch is the mean of its images' losses, and data-parallel ranks (which average
-    their per-rank losses' gradients) train exactly like one process with the global batch.
+    or, ``balanced``, each class half: ½ mean_{|Δ| < C1} max(1 − c, 0) + ½ mean_{|Δ| > C2} max(c, 0),
+    the classes counted over the whole batch. Per image instead, an image without a right pixel
+    would only push its c down, and early in training most low-resolution images have none (a tiny
+    NINet's c collapsed towards 0 again at 1/4 resolution in 30 steps). The class counts are a batch
+    statistic, like BatchNorm's: data-parallel ranks each balance their own share of the batch.
     The loss is linear in c, so its minimum is c = 0 wherever wrong pixels outnumber right ones in
     what the head can tell apart; with most errors above C2 the plain mean sends every c to 0 and
     the sigmoid saturates there. Balanced, c > ½ marks the pixels likelier than average to be right.
@@ -212,8 +207,7 @@ def confidence_loss(
     low = torch.where(right, (1.0 - c).clamp_min(0.0), zero)  # NaN-safe masking
     high = torch.where(wrong, c.clamp_min(0.0), zero)
     if balanced:
-        per_image = _masked_mean_per_image(low, right.to(dtype)) + _masked_mean_per_image(high, wrong.to(dtype))
-        return 0.5 * per_image.mean()
+        return 0.5 * (_masked_mean(low, right.to(dtype)) + _masked_mean(high, wrong.to(dtype)))
     return _masked_mean(low + high, valid.to(dtype))
 
 

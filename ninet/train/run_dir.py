@@ -204,7 +204,7 @@ class RunDir:
                 write_bytes(self.path / name, "".join(json.dumps(r, default=float) + "\n" for r in kept).encode())
 
     def plot_curves(self) -> Path | None:
-        """training_curves.png: train loss and EPE, validation EPE and bad-3, against step."""
+        """training_curves.png: train loss and EPE, validation EPE, bad-2 (mean and per val set) and bad-3, against step."""
         if not self.writer:
             return None
         from ninet import viz
@@ -217,7 +217,12 @@ class RunDir:
         epe = viz.plot_curves(
             {"train EPE": series(train, "epe"), "val EPE": series(val, "epe")}, title="EPE (px)", log_y=True, size=(360, 640)
         )
-        bad = viz.plot_curves({"val bad-1 %": series(val, "bad1"), "val bad-3 %": series(val, "bad3")}, title="bad pixels (%)", size=(360, 640))
+        labels = list(val[-1].get("sets", {})) if val else []
+        per_set = {f"bad-2 {label}": ([r["step"] for r in val if label in r.get("sets", {})],
+                                      [r["sets"][label]["bad2"] for r in val if label in r.get("sets", {})])
+                   for label in labels}  # fmt: skip
+        bad = viz.plot_curves({"val bad-2 %" + (" (mean)" if labels else ""): series(val, "bad2"), **per_set,
+                               "val bad-3 %": series(val, "bad3")}, title="bad pixels (%)", size=(360, 640))  # fmt: skip
         return viz.save_png(self.path / "training_curves.png", viz.tile([loss, epe, bad], columns=3))
 
     def save_prediction(self, left: np.ndarray, disparity: np.ndarray, normals: np.ndarray | None,

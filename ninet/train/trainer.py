@@ -22,7 +22,7 @@ from ninet.registry import create_model
 from ninet.runtime import autocast, memory_format, resolve_device, resolve_precision
 from ninet.train import distributed as dist_utils
 from ninet.train.config import TrainConfig
-from ninet.train.datasets import open_train_set, open_val_set
+from ninet.train.datasets import open_train_set, open_val_sets
 from ninet.train.events import Events, _Silent
 from ninet.train.guard import BufferSnapshot, batch_problem, gradients_finite
 from ninet.train.manifest import CheckpointStore
@@ -41,10 +41,27 @@ class TrainResult:
     step: int
     total_steps: int
     skipped_steps: int = 0
-    best_epe: float | None = None
+    best_epe: float | None = None  # the EPE of best.safetensors (mean over the val sets), px
+    best_score: float | None = None  # its ``select`` metric, which picked it
     last_validation: dict[str, Any] | None = None
     message: str = ""
     info: dict[str, Any] = field(default_factory=dict)
+
+
+#: what a validation row records of each set
+VAL_KEYS = ("epe", "bad1", "bad2", "bad3", "d1", "pixels")
+
+
+def mean_over_sets(sets: list[dict[str, Any]]) -> dict[str, Any]:
+    """Each metric's mean over the val sets (each set counts once, whatever its pixel count); None
+    where a set has no valid pixel; ``pixels`` is their sum.
+
+    >>> mean_over_sets([{"epe": 1.0, "bad2": 10.0, "pixels": 5}, {"epe": 3.0, "bad2": 30.0, "pixels": 7}])
+    {'epe': 2.0, 'bad2': 20.0, 'pixels': 12}
+    """
+    keys = [k for k in sets[0] if k != "pixels"]
+    mean = {k: None if any(s[k] is None for s in sets) else sum(s[k] for s in sets) / len(sets) for k in keys}
+    return {**mean, "pixels": sum(s["pixels"] for s in sets)}
 
 
 def _batch_epe(disparity: torch.Tensor, target: torch.Tensor, valid: torch.Tensor) -> float:
@@ -116,7 +133,7 @@ class Trainer:
             load_weights(model, c.init_checkpoint)
         self.model = model.to(self.device, memory_format=self.memory_format)
         self.train_set = open_train_set(c)
-        self.val_set = open_val_set(c)
+        self.val_sets = open_val_sets(c)
         self.sampler = ResumableSampler(len(self.train_set), c.batch_size, c.seed, self.dist.rank, self.dist.world)
         if self.sampler.batches_per_epoch < 1:
             raise DataError(f"{c.data}: {len(self.train_set)} training pairs are fewer than one batch of {c.batch_size} per process")
@@ -127,7 +144,7 @@ class Trainer:
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=c.lr, betas=c.betas)
         self.scaler = torch.amp.GradScaler("cuda") if self.precision == "fp16" else None
         self.loss_fn = NINetLoss(LossWeights(**{"max_disp": float(c.model.max_disp), **c.loss}))
-        self.step, self.skipped, self.bad_in_a_row, self.best_epe = 0, 0, 0, None
+        self.step, self.skipped, self.bad_in_a_row, self.best_epe, self.best_score = 0, 0, 0, None, None
         self.last_val: dict[str, Any] | None = None
         if self.resume:
             self._load_state()
@@ -149,6 +166,7 @@ class Trainer:
             "skipped": self.skipped,
             "bad_in_a_row": self.bad_in_a_row,
             "best_epe": self.best_epe,
+            "best_score": self.best_score,
             "last_val": self.last_val,
             "torch_rng": torch.get_rng_state(),
         }
@@ -172,6 +190,8 @@ class Trainer:
                               f" {self.schedule.total_steps} steps (a length counts all steps, not steps to add;"
                               f" give more than {self.step} to continue it)")  # fmt: skip
         self.best_epe, self.last_val = state["best_epe"], state["last_val"]
+        # a state from before "best_score" chose by EPE (its config's ``select`` is "epe")
+        self.best_score = state.get("best_score", self.best_epe if self.config.select == "epe" else None)
         torch.set_rng_state(state["torch_rng"])
         self._committed = self.step
 
@@ -209,7 +229,8 @@ class Trainer:
             previous = {sig: signal.signal(sig, self._request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
         info = {"run_dir": str(self.run.path), "total_steps": s.total_steps, "start_step": self.step, "precision": self.precision,
                 "device": str(self.device), "world_size": self.dist.world, "effective_batch": c.batch_size * self.dist.world,
-                "train_pairs": len(self.train_set), "val_pairs": len(self.val_set), "normal_steps": s.normal_steps}  # fmt: skip
+                "train_pairs": len(self.train_set), "val_pairs": sum(len(v) for v in self.val_sets.values()),
+                "val_sets": list(self.val_sets), "select": c.select, "normal_steps": s.normal_steps}  # fmt: skip
         self.events.started(info)
         self.sampler.set_position(s.epoch(self.step), self.step % s.steps_per_epoch)
         loader = DataLoader(EpochIndexed(self.train_set), batch_size=c.batch_size, sampler=self.sampler, num_workers=c.workers,
@@ -233,7 +254,7 @@ class Trainer:
                 if self.dist.is_main:
                     self.run.plot_curves()
                 self.run.close()
-        return TrainResult(self.run.path, status, self.step, s.total_steps, self.skipped, self.best_epe, self.last_val, message, info)
+        return TrainResult(self.run.path, status, self.step, s.total_steps, self.skipped, self.best_epe, self.best_score, self.last_val, message, info)
 
     def _raise_lost_peer(self, exc: RuntimeError, when: str) -> None:
         """Re-raise ``exc`` as a one-line DistributedError when a collective lost its peer, else unchanged."""
@@ -338,30 +359,40 @@ class Trainer:
         self.events.note(f"step {self.step + 1}: {reason}, skipped")
 
     def _validate(self) -> None:
+        """Score every val set; log one row (the means, and each set's metrics under ``sets`` when there
+        are several); keep best.safetensors by the mean of ``config.select``."""
         if self.dist.is_main:
             self.model.eval()
-            accumulator = MetricAccumulator()
-            with torch.inference_mode(), autocast(self.precision, self.device):
-                for i in range(len(self.val_set)):
-                    sample = self.val_set[i]
-                    left = sample.left[None].to(self.device).contiguous(memory_format=self.memory_format)
-                    right = sample.right[None].to(self.device).contiguous(memory_format=self.memory_format)
-                    out = self.model(left, right)
-                    disparity = out.disparity.float()
-                    target, valid = sample.disparity[None].to(self.device), sample.valid[None].to(self.device)
-                    valid = valid & (target < self.config.model.max_disp)
-                    accumulator.update(disparity, target, valid)
-                    if i == 0:
-                        self._save_prediction(sample, out, disparity)
-            result = accumulator.compute()
-            row = {"step": self.step, "split": "val", **{k: result[k] for k in ("epe", "bad1", "bad3", "d1", "pixels")}}
+            per_set = {label: self._score(data, save_first=i == 0) for i, (label, data) in enumerate(self.val_sets.items())}
+            row = {"step": self.step, "split": "val", **mean_over_sets(list(per_set.values()))}
+            if len(per_set) > 1:
+                row["sets"] = per_set
             self.last_val = row
             self.run.log(row)
             self.events.validated(row)
-            if row["epe"] is not None and (self.best_epe is None or row["epe"] < self.best_epe):
-                self.best_epe = row["epe"]
+            score = row[self.config.select]
+            if score is not None and (self.best_score is None or score < self.best_score):
+                self.best_score, self.best_epe = score, row["epe"]
                 save_checkpoint(self.run.file(BEST), self.model, metrics=row, step=self.step, train=self._train_metadata())
         dist_utils.barrier(self.dist)
+
+    def _score(self, dataset, save_first: bool) -> dict[str, Any]:
+        """EPE, bad-1/2/3, D1 (pixel-weighted over the set) and valid pixels, below max_disp."""
+        accumulator = MetricAccumulator()
+        with torch.inference_mode(), autocast(self.precision, self.device):
+            for i in range(len(dataset)):
+                sample = dataset[i]
+                left = sample.left[None].to(self.device).contiguous(memory_format=self.memory_format)
+                right = sample.right[None].to(self.device).contiguous(memory_format=self.memory_format)
+                out = self.model(left, right)
+                disparity = out.disparity.float()
+                target, valid = sample.disparity[None].to(self.device), sample.valid[None].to(self.device)
+                valid = valid & (target < self.config.model.max_disp)
+                accumulator.update(disparity, target, valid)
+                if save_first and i == 0:
+                    self._save_prediction(sample, out, disparity)
+        result = accumulator.compute()
+        return {k: result[k] for k in VAL_KEYS}
 
     def _save_prediction(self, sample, out, disparity: torch.Tensor) -> None:
         left = (sample.left.permute(1, 2, 0).numpy() * 255).round().astype("uint8")

@@ -217,3 +217,40 @@ def test_init_without_variant_trains_the_checkpoints_own_architecture(tmp_path, 
     assert main(["train", *args, "--steps", "1", "--init", str(weights), "--out", str(out), "--name", "r"]) == 0, capsys.readouterr().err
     config = json.loads((out / "r" / "config.json").read_text())["train"]["model"]
     assert (config["name"], config["width"], config["deformable_hourglass"]) == ("baseline", 0.125, True)
+
+
+@pytest.mark.parametrize(
+    "args, fragments",
+    [
+        (["--select", "bad9"], ["--select must be one of bad2, epe"]),
+        (["--set", "affinity_normalisation"], ["--set 'affinity_normalisation'", "KEY=VALUE"]),
+        (["--set", "no_such_option=1"], ["unknown option(s) no_such_option"]),
+        (["--set", "propagation_clamp=3"], ["propagation_clamp must be bool"]),
+        (["--set", "affinity_normalisation=literal"], ["affinity_normalisation must be one of paper, nlspn"]),
+        (["--val", "synth:2@64x128@val", "--val", "sceneflow:/no/such/val"], ["/no/such/val", "not a folder"]),
+    ],
+)
+def test_bad_validation_and_model_options_are_one_line(tmp_path, capsys, args, fragments):
+    out = tmp_path / "runs"
+    refused(capsys, ["train", *TINY, "--steps", "1", *args, "--out", str(out), "--name", "r"], *fragments)
+    assert not out.exists()
+
+
+def test_set_changes_the_model_the_run_trains_and_records(tmp_path, capsys):
+    out = tmp_path / "runs"
+    args = ["train", *TINY, "--steps", "1", "--set", "propagation_clamp=false", "--set", "affinity_gamma=0.25",
+            "--val", "synth:2@64x128@val", "--val", "synth:2@64x128@seed=3", "--out", str(out), "--name", "r"]  # fmt: skip
+    assert main(args) == 0, capsys.readouterr().err
+    saved = json.loads((out / "r" / "config.json").read_text())["train"]
+    assert saved["model"]["propagation_clamp"] is False and saved["model"]["affinity_gamma"] == 0.25
+    assert saved["val"] == ["synth:2@64x128@val", "synth:2@64x128@seed=3"] and saved["select"] == "bad2"
+    printed = capsys.readouterr()
+    assert "best val bad-2" in printed.out and "synth:2@64x128@seed=3: EPE" in printed.out + printed.err
+
+
+def test_a_test_folder_as_validation_is_warned_about(tmp_path, capsys):
+    folder = tmp_path / "kitti2015"
+    folder.mkdir()
+    code = main(["train", *TINY, "--steps", "1", "--val", f"kitti2015:{folder}@training", "--out", str(tmp_path / "r")])
+    err = capsys.readouterr().err
+    assert code == 2 and "warning:" in err and "'kitti2015' is a test folder" in err

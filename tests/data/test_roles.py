@@ -66,3 +66,22 @@ def test_absent_folders_are_left_out_and_bad_input_raises(tmp_path):
         roles.specs(tmp_path, "training")
     with pytest.raises(DataError, match="not a folder"):
         roles.specs(tmp_path / "nowhere", "test")
+
+
+def test_spec_roles_name_the_listed_folders_a_spec_reads(tmp_path):
+    from ninet.data.roles import spec_roles
+
+    root = tmp_path / "data"
+    assert spec_roles(f"kitti2015:{root}/kitti2015@training") == {"kitti2015": "test"}
+    assert spec_roles(f"middlebury:{root}/middlebury2014/MiddEval3/testQ") == {"middlebury2014/MiddEval3/testQ": "unlabelled"}
+    assert spec_roles(f"karlsruhe:{root}/karlsruhe/2010_03_09_drive_0023,drivingstereo:{root}/drivingstereo") == {
+        "karlsruhe": "unlabelled", "drivingstereo": "validation",
+    }  # fmt: skip
+    assert spec_roles(f"folder:{tmp_path}/my_pairs") == {} and spec_roles("synth:8") == {}
+    # a proxy folder has the roles of the pairs it was made from
+    proxies = tmp_path / "proxies"
+    proxies.mkdir()
+    (proxies / "proxies.json").write_text(
+        '{"format_version": 1, "teacher": {"spec": "kitti2012:%s/kitti2012"}, "pairs": []}' % root
+    )
+    assert spec_roles(f"proxy:{proxies}") == {"kitti2012": "test"}

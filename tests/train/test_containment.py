@@ -16,6 +16,7 @@ import ninet.train.trainer as trainer_module
 from ninet.checkpoint import read_tensors
 from ninet.train import Trainer
 from ninet.train.manifest import CheckpointStore
+from tests.conftest import SOAK
 from tests.train.test_trainer import tiny
 
 KINDS = ("image-nan", "disparity-inf", "normals-nan", "loss-overflow")
@@ -107,10 +108,12 @@ def test_values_outside_the_valid_mask_are_not_bad(tmp_path, monkeypatch):
 
 
 @pytest.mark.slow
-def test_one_percent_bad_batches_over_300_steps(tmp_path, monkeypatch):
-    bad = {37: "image-nan", 151: "disparity-inf", 262: "loss-overflow"}  # 1 % of the steps
-    _, result, checks = run_with_bad_batches(tmp_path, monkeypatch, 300, bad, data="synth:64@64x128", variant="r")
-    assert result.status == "completed" and result.step == 300 and result.skipped_steps == 3
+def test_scattered_bad_batches_over_a_long_run(tmp_path, monkeypatch):
+    """Three bad batches scattered over 100 steps (NINET_SOAK=1: 300, 1 % of the steps)."""
+    steps = 300 if SOAK else 100
+    bad = {37 * steps // 300: "image-nan", 151 * steps // 300: "disparity-inf", 262 * steps // 300: "loss-overflow"}
+    _, result, checks = run_with_bad_batches(tmp_path, monkeypatch, steps, bad, data="synth:64@64x128", variant="r")
+    assert result.status == "completed" and result.step == steps and result.skipped_steps == 3
     assert all(skipped and unchanged for _, _, skipped, unchanged in checks) and len(checks) == 3
     assert sorted(r["step"] for r in _skips(result.run_dir)) == sorted(bad)
 

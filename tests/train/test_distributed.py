@@ -2,7 +2,8 @@
 
 ``torch.distributed.run`` starts tests/train/ddp_worker.py twice (batch 1 per process); the test
 process then trains the same config with batch 2 in one process. BatchNorm is frozen
-(``freeze_bn``): batch statistics are per process otherwise (SyncBatchNorm needs CUDA).
+(``freeze_bn``): batch statistics are per process otherwise (SyncBatchNorm needs CUDA); for the same
+reason the confidence term is the plain mean, not the class-balanced one (its class counts are per process).
 """
 
 from __future__ import annotations
@@ -110,7 +111,9 @@ def runs(tmp_path_factory) -> Runs:
     base = tmp_path_factory.mktemp("ddp")
     out = base / "ddp"
     out.mkdir()
-    common = {"steps": STEPS, "freeze_bn": True, "log_every": 1, "seed": 0}
+    # the plain confidence mean: the class-balanced one counts its classes over each process's batch
+    # (a batch statistic, like BatchNorm's), so it is not the mean of per-sample losses
+    common = {"steps": STEPS, "freeze_bn": True, "log_every": 1, "seed": 0, "loss": {"confidence_balanced": False}}
     _run_torchrun(out, tiny(out, batch_size=1, **common))
     ranks = [json.loads((out / f"rank{r}.json").read_text()) for r in range(WORLD)]
     weights = [load_file(str(out / f"rank{r}.safetensors")) for r in range(WORLD)]
@@ -139,8 +142,9 @@ def test_replicas_hold_identical_weights(runs):
 
 def test_replicas_match_the_single_process_run(runs):
     """Equal to 1 % of one Adam step (lr 1e-3): the all-reduce sums a gradient in another order than
-    the batch-2 backward, and Adam's g/√v turns that last-bit difference into up to ~1e-5 where
-    a gradient is near 0. A wrong sample, loss or reduction moves most weights by ~lr instead."""
+    the batch-2 backward, and Adam's g/√v turns that last-bit difference into up to ~6e-6 where a
+    gradient is near 0 (one weight of 4096 in a normal-refinement layer). A wrong sample, loss or
+    reduction moves most weights by ~lr instead."""
     ddp, single = runs.weights[0], runs.single_weights
     assert ddp.keys() == single.keys()
     for key in single:

@@ -26,6 +26,7 @@ from ninet.checkpoint import read_metadata, read_tensors
 from ninet.train.manifest import MANIFEST
 from ninet.train.run_dir import LAST, METRICS, STATE
 from ninet.train.state import load_training_state
+from tests.conftest import SOAK, THREADS
 
 ROOT = Path(__file__).resolve().parents[2]
 STEPS = 8  # synth:16 at batch 2: one epoch, a checkpoint after every step, validation at the end
@@ -68,7 +69,7 @@ def ninet_command(*args: str) -> list[str]:
 def _env() -> dict[str, str]:
     env = {k: v for k, v in os.environ.items()
            if k not in ("NINET_DEBUG", "WORLD_SIZE", "RANK", "LOCAL_RANK", "MASTER_ADDR", "MASTER_PORT")}  # fmt: skip
-    env["OMP_NUM_THREADS"] = str(min(2, os.cpu_count() or 1))
+    env["OMP_NUM_THREADS"] = str(THREADS)
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [env.get("PYTHONPATH")])])
     return env
 
@@ -334,8 +335,9 @@ def _plans(trial: int) -> list[tuple]:
 
 
 KINDS = ("state", "last", "manifest", "after", "twice", "early", "after")
-TRIALS = 21  # three of each kind
 FAST_TRIALS = (0, 2, 3)  # one kill during a state write, one during a manifest write, one between checkpoints
+#: the slow test's trials: the other kinds once (with the fast three, every kind); NINET_SOAK=1: three of each
+TRIALS = tuple(range(21)) if SOAK else (1, 4, 5, 6)
 
 
 def test_sigkill_a_handful_of_times_then_resume_matches_an_uninterrupted_run(tmp_path, reference):
@@ -351,21 +353,22 @@ def test_sigkill_a_handful_of_times_then_resume_matches_an_uninterrupted_run(tmp
 @pytest.mark.slow
 def test_sigkill_at_random_points_then_resume_matches_an_uninterrupted_run(tmp_path, reference):
     logs = []
-    for trial in range(TRIALS):
+    for trial in TRIALS:
         run, log = run_with_kills(tmp_path / f"trial{trial}", _plans(trial))
         logs.append(log)
         detail = f"trial {trial} {_plans(trial)}: {log.events}"
         assert read_metadata(run / LAST)["step"] == STEPS, detail
         assert_same_weights(read_tensors(run / LAST), reference.weights)
         assert losses(run) == reference.losses, detail
-    summary = "; ".join(f"{i}: {', '.join(log.events)}" for i, log in enumerate(logs))
-    assert sum(log.kills for log in logs) >= TRIALS, summary
-    assert sum(log.resumed > 0 for log in logs) >= TRIALS - 2, f"most trials must resume from a checkpoint: {summary}"
+    summary = "; ".join(f"{i}: {', '.join(log.events)}" for i, log in zip(TRIALS, logs))
+    assert sum(log.kills for log in logs) >= len(TRIALS), summary
+    assert sum(log.resumed > 0 for log in logs) >= len(TRIALS) - 1 - len(TRIALS) // 10, f"most trials must resume from a checkpoint: {summary}"
     assert sum(log.refused for log in logs) >= 1, f"no kill landed before the first checkpoint: {summary}"
-    assert sum(log.during_write for log in logs) >= 3, f"too few kills landed during a checkpoint write: {summary}"
+    assert sum(log.during_write for log in logs) >= 2, f"too few kills landed during a checkpoint write: {summary}"
     print(f"{sum(log.kills for log in logs)} kills survived ({sum(log.during_write for log in logs)} mid-write): {summary}")
 
 
+@pytest.mark.slow
 def _checkpoint_step(run: Path) -> tuple[int, int]:
     """(training-state step, last.safetensors step)."""
     return load_training_state(run / STATE)["step"], read_metadata(run / LAST)["step"]

@@ -182,20 +182,17 @@ def test_balanced_confidence_loss_with_one_class_or_none():
     assert loss.item() == 0.0 and torch.equal(c.grad, torch.zeros_like(c))
 
 
-def test_balanced_confidence_loss_of_a_batch_is_the_mean_of_its_images():
-    """Data-parallel ranks average per-rank losses: the balanced mean must be per image to match."""
+def test_balanced_confidence_loss_counts_the_classes_over_the_batch():
+    """Per image, an image without right pixels would only push c down (the collapse of issue 16)."""
     target = _map([[10.0] * 4])
     one = (_map([[10.1, 13.0, 14.0, 7.0]]), _map([[0.8, 0.6, 0.3, 0.1]]))  # 1 right, 3 wrong
     two = (_map([[10.1, 10.2, 10.3, 17.0]]), _map([[0.4, 0.5, 0.9, 0.7]]))  # 3 right, 1 wrong
-    valid = torch.ones(1, 1, 1, 4, dtype=torch.bool)
-    each = [confidence_loss(c, p, target, valid, balanced=True).item() for p, c in (one, two)]
-    # by hand: ½·0.2 + ½·(0.6+0.3+0.1)/3 and ½·(0.6+0.5+0.1)/3 + ½·0.7
-    assert each == pytest.approx([0.1 + 1 / 6, 0.2 + 0.35])
+    valid = torch.ones(2, 1, 1, 4, dtype=torch.bool)
     batch = confidence_loss(
-        torch.cat([one[1], two[1]]), torch.cat([one[0], two[0]]), torch.cat([target] * 2),
-        torch.cat([valid] * 2), balanced=True,
-    )  # fmt: skip
-    assert batch.item() == pytest.approx(sum(each) / 2)
+        torch.cat([one[1], two[1]]), torch.cat([one[0], two[0]]), torch.cat([target] * 2), valid, balanced=True
+    )
+    # by hand: right pixels c = 0.8, 0.4, 0.5, 0.9 → mean(1 − c) = 0.35; wrong c = 0.6, 0.3, 0.1, 0.7 → 0.425
+    assert batch.item() == pytest.approx(0.5 * 0.35 + 0.5 * 0.425)  # per image it would be 0.408…
 
 
 def test_the_confidence_term_rates_the_disparity_the_head_saw():
