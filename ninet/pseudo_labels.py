@@ -1,4 +1,5 @@
-"""``ninet pseudo-normals``: run a dense teacher over KITTI and cache the fused pseudo normals (spec §5, paper §4.2).
+"""Teacher jobs: ``ninet pseudo-normals`` (a dense teacher over KITTI, the fused pseudo normals cached;
+spec §5, paper §4.2) and ``ninet proxies`` (SGBM proxies for pairs without ground truth, :mod:`ninet.data.proxies`).
 
 The teacher is a predictor (:mod:`ninet.predict`): OpenCV SGBM (holes filled, then a 5×5 median) or a
 ninet checkpoint (its full-resolution disparity; fp32 on the CPU unless told otherwise). Its disparity is fused with the
@@ -81,6 +82,30 @@ def compute_pseudo_normals(dataset, out_dir: Path, teacher: str = "sgbm", progre
     return written
 
 
+def sgbm_proxy(left: np.ndarray, right: np.ndarray, max_disp: int) -> tuple[np.ndarray, np.ndarray]:
+    """The SGBM proxy of one pair (:mod:`ninet.data.proxies`): SGBM's left disparity where the
+    mirrored pair's SGBM agrees.
+
+    Args:
+        left, right: (H, W, 3) uint8 RGB, rectified.
+        max_disp: SGBM's search range, pixels (:func:`ninet.predict.sgbm.search_range` keeps it below
+            the width).
+
+    Returns:
+        disparity (H, W) float32 pixels (0 where not kept) and its mask (H, W) bool.
+    """
+    from ninet.predict.sgbm import search_range, sgbm_disparity
+
+    search = search_range(max_disp, left.shape[1])
+    d_left, v_left = sgbm_disparity(left, right, search)
+    mirrored, v_mirrored = sgbm_disparity(np.ascontiguousarray(right[:, ::-1]), np.ascontiguousarray(left[:, ::-1]), search)
+    d_right, v_right = mirrored[:, ::-1], v_mirrored[:, ::-1]
+    from ninet.data.proxies import consistent
+
+    keep = consistent(d_left, v_left, d_right, v_right)
+    return np.where(keep, d_left, 0).astype(np.float32), keep
+
+
 def compute_proxies(spec: str, out_dir: Path, max_disp: int = SGBM_TEACHER_MAX_DISP,
                     progress: Callable[[], None] | None = None) -> list[dict]:  # fmt: skip
     """SGBM proxies (:mod:`ninet.data.proxies`) for every pair of ``spec``, written as a proxy folder.
@@ -98,7 +123,7 @@ def compute_proxies(spec: str, out_dir: Path, max_disp: int = SGBM_TEACHER_MAX_D
     """
     import torch
 
-    from ninet.data.proxies import sgbm_proxy, write_index
+    from ninet.data.proxies import write_index
     from ninet.data.spec import StereoConcat, open_dataset
     from ninet.eval import MetricAccumulator
     from ninet.io import write_kitti_disparity

@@ -12,10 +12,8 @@ FIXTURES = Path(os.environ.get("NINET_FIXTURES", ROOT.parent / "shared" / "data"
 #: ``NINET_SOAK=1``: the long versions of the soak tests (21 kill trials, 300 containment steps,
 #: 2000 fuzz examples per reader); CI and the README's command run the default sizes
 SOAK = os.environ.get("NINET_SOAK") == "1"
-#: intra-op threads of a test and of the processes tests start: one per pytest-xdist worker (two
-#: workers on two cores; OpenMP threads of two processes spinning on the same cores slow both ~10×)
-THREADS = 1 if os.environ.get("PYTEST_XDIST_WORKER") else min(2, os.cpu_count() or 1)
-os.environ.setdefault("OMP_NUM_THREADS", str(THREADS))  # inherited by the `ninet` processes tests start
+#: intra-op threads of a test and of the `ninet` processes tests start
+THREADS = min(2, os.cpu_count() or 1)
 torch.set_num_threads(THREADS)
 
 #: every registered variant: zoo tests are parametrised over the registry

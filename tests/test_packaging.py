@@ -30,12 +30,13 @@ def test_wheel_in_fresh_venv_finds_variants(tmp_path):
     assert sources <= set(names), f"modules missing from the wheel: {sorted(sources - set(names))}"
 
     env_dir = tmp_path / "venv"
-    venv.create(env_dir, with_pip=True)
+    venv.create(env_dir, with_pip=False)  # this environment's pip installs into it (--python): no ensurepip
     python = env_dir / "bin" / "python"
     site = Path(subprocess.check_output([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], text=True).strip())
     # the heavy dependencies come from this environment's site-packages (no network); ninet itself only from the wheel
     (site / "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-    subprocess.run([str(python), "-m", "pip", "install", "--no-deps", "-q", str(wheel)], check=True, timeout=300)
+    subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "--no-deps", "-q", str(wheel)],
+                   check=True, timeout=300)  # fmt: skip
 
     where = subprocess.check_output([str(python), "-c", "import ninet; print(ninet.__file__)"], text=True, cwd=tmp_path)
     assert where.strip().startswith(str(site))

@@ -2,7 +2,8 @@
 
 Tonioni et al. (ICCV 2017) adapt a network on confidence-filtered SGM disparities; here the teacher
 is the project's OpenCV SGBM (:func:`ninet.predict.sgbm.sgbm_disparity`: its uniqueness ratio 10,
-speckle filter and internal one-pixel left-right tolerance), and a pixel is kept only where
+speckle filter and internal one-pixel left-right tolerance; :func:`ninet.pseudo_labels.sgbm_proxy`
+runs it), and a pixel is kept only where
 
 1. SGBM gives the left view a disparity ``d_L(x)``;
 2. SGBM run on the mirrored pair gives the right view one, ``d_R``, at the pixel ``x − d_L(x)`` lands on;
@@ -68,27 +69,6 @@ def consistent(
     lands_on_valid = inside & right_valid[rows, np.clip(landing, 0, w - 1).astype(np.int64)]
     failed = lr_occlusion(left_disparity, left_valid, right_disparity, right_valid, threshold=max_diff)
     return left_valid & lands_on_valid & ~failed
-
-
-def sgbm_proxy(left: np.ndarray, right: np.ndarray, max_disp: int) -> tuple[np.ndarray, np.ndarray]:
-    """The SGBM proxy of one pair (module docstring).
-
-    Args:
-        left, right: (H, W, 3) uint8 RGB, rectified.
-        max_disp: SGBM's search range, pixels (:func:`ninet.predict.sgbm.search_range` keeps it below
-            the width).
-
-    Returns:
-        disparity (H, W) float32 pixels (0 where not kept) and its mask (H, W) bool.
-    """
-    from ninet.predict.sgbm import search_range, sgbm_disparity
-
-    search = search_range(max_disp, left.shape[1])
-    d_left, v_left = sgbm_disparity(left, right, search)
-    mirrored, v_mirrored = sgbm_disparity(np.ascontiguousarray(right[:, ::-1]), np.ascontiguousarray(left[:, ::-1]), search)
-    d_right, v_right = mirrored[:, ::-1], v_mirrored[:, ::-1]
-    keep = consistent(d_left, v_left, d_right, v_right)
-    return np.where(keep, d_left, 0).astype(np.float32), keep
 
 
 def write_index(root: Path, teacher: dict[str, Any], pairs: list[dict[str, Any]]) -> Path:

@@ -35,7 +35,7 @@ def open_val_sets(config: TrainConfig) -> dict[str, Subset]:
     (a whole-folder set such as Middlebury 2005/2006 is read in scene order).
 
     Raises:
-        DataError: a val spec that cannot be read, or has no pair with ground truth.
+        DataError: a val spec that cannot be read.
     """
     from ninet.data.spec import open_dataset
     from ninet.data.synth.dataset import SyntheticDataset
@@ -44,10 +44,7 @@ def open_val_sets(config: TrainConfig) -> dict[str, Subset]:
     if c.val:
         sets = {}
         for spec in c.val:
-            dataset = open_dataset(spec, split="val")
-            if len(dataset) == 0:
-                raise DataError(f"--val {spec}: no pairs")
-            sets[spec_label(spec, c.val)] = dataset
+            sets[spec_label(spec, c.val)] = open_dataset(spec, split="val")  # may be empty: its metrics are None
     elif c.data.startswith("synth"):
         sets = {"synth": SyntheticDataset(c.val_count, *c.crop, validation=True)}
     else:

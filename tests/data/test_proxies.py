@@ -10,7 +10,8 @@ import pytest
 from typer.testing import CliRunner
 
 from ninet import io
-from ninet.data.proxies import INDEX, consistent, proxies, read_index, sgbm_proxy
+from ninet.data.proxies import INDEX, consistent, proxies, read_index
+from ninet.pseudo_labels import sgbm_proxy
 from ninet.data.spec import open_dataset
 from ninet.errors import DataError
 from ninet_cli.main import app, main

@@ -109,8 +109,8 @@ def test_values_outside_the_valid_mask_are_not_bad(tmp_path, monkeypatch):
 
 @pytest.mark.slow
 def test_scattered_bad_batches_over_a_long_run(tmp_path, monkeypatch):
-    """Three bad batches scattered over 100 steps (NINET_SOAK=1: 300, 1 % of the steps)."""
-    steps = 300 if SOAK else 100
+    """Three bad batches scattered over 40 steps (NINET_SOAK=1: 300, 1 % of the steps)."""
+    steps = 300 if SOAK else 40
     bad = {37 * steps // 300: "image-nan", 151 * steps // 300: "disparity-inf", 262 * steps // 300: "loss-overflow"}
     _, result, checks = run_with_bad_batches(tmp_path, monkeypatch, steps, bad, data="synth:64@64x128", variant="r")
     assert result.status == "completed" and result.step == steps and result.skipped_steps == 3

@@ -136,7 +136,7 @@ def test_a_first_attempt_refuses_a_name_that_holds_another_run(tmp_path):
 
 
 def test_a_hung_peer_ends_the_job_after_the_process_group_timeout(tmp_path):
-    proc = torchrun(tmp_path, restarts=0, NINET_DIST_TIMEOUT="20")
+    proc = torchrun(tmp_path, restarts=0, NINET_DIST_TIMEOUT="10")
     run = tmp_path / "run"
     deadline = time.monotonic() + 300
     while newest_step(run) < 2:

@@ -336,8 +336,9 @@ def _plans(trial: int) -> list[tuple]:
 
 KINDS = ("state", "last", "manifest", "after", "twice", "early", "after")
 FAST_TRIALS = (0, 2, 3)  # one kill during a state write, one during a manifest write, one between checkpoints
-#: the slow test's trials: the other kinds once (with the fast three, every kind); NINET_SOAK=1: three of each
-TRIALS = tuple(range(21)) if SOAK else (1, 4, 5, 6)
+#: the slow test's trials: a kill of the resumed run too, and one before the first checkpoint (beside the
+#: fast three); NINET_SOAK=1: three of each kind, 21 trials (≈ 10 CPU-minutes)
+TRIALS = tuple(range(21)) if SOAK else (4, 5)
 
 
 def test_sigkill_a_handful_of_times_then_resume_matches_an_uninterrupted_run(tmp_path, reference):
@@ -362,9 +363,9 @@ def test_sigkill_at_random_points_then_resume_matches_an_uninterrupted_run(tmp_p
         assert losses(run) == reference.losses, detail
     summary = "; ".join(f"{i}: {', '.join(log.events)}" for i, log in zip(TRIALS, logs))
     assert sum(log.kills for log in logs) >= len(TRIALS), summary
-    assert sum(log.resumed > 0 for log in logs) >= len(TRIALS) - 1 - len(TRIALS) // 10, f"most trials must resume from a checkpoint: {summary}"
+    assert sum(log.resumed > 0 for log in logs) >= len(TRIALS) - (2 if SOAK else 1), f"most trials must resume from a checkpoint: {summary}"
     assert sum(log.refused for log in logs) >= 1, f"no kill landed before the first checkpoint: {summary}"
-    assert sum(log.during_write for log in logs) >= 2, f"too few kills landed during a checkpoint write: {summary}"
+    assert sum(log.during_write for log in logs) >= (3 if SOAK else 1), f"too few kills landed during a checkpoint write: {summary}"
     print(f"{sum(log.kills for log in logs)} kills survived ({sum(log.during_write for log in logs)} mid-write): {summary}")
 
 

@@ -40,8 +40,11 @@ def test_the_uninterrupted_draws_are_the_samplers_epochs(reference):
         assert sorted(i for _, items in sequence for e, i in items if e == epoch) == list(range(PAIRS))
 
 
-@pytest.mark.parametrize("workers", [0, 2])
-@pytest.mark.parametrize("stop_after", [6, 8, 11], ids=["first-batch", "middle-batch", "last-batch"])
+@pytest.mark.parametrize(
+    "workers, stop_after",
+    [(0, 6), (0, 8), (0, 11), (2, 8)],
+    ids=["first-batch-0", "middle-batch-0", "last-batch-0", "middle-batch-2"],
+)  # worker processes once: they change where samples are made, not which
 def test_resume_draws_exactly_the_uninterrupted_sequence(tmp_path, reference, workers, stop_after):
     first = Trainer(tiny(tmp_path, workers=workers, **OPTIONS))
     first.events.stepped = lambda row: setattr(first, "stop_requested", row["step"] >= stop_after)
