@@ -24,11 +24,15 @@ def main() -> None:
     parser.add_argument("run", type=Path)
     parser.add_argument("--command", required=True, help="the exact ninet train command that produced the run")
     parser.add_argument("--evaluation", type=Path, help="a markdown file of fixture evaluations to include")
+    parser.add_argument("--data-note", default=None, help="what the training data is, in words (default: the synthetic scenes)")
+    parser.add_argument("--lineage", default="", help="what the run started from, in words")
     args = parser.parse_args()
     config = json.loads((args.run / "config.json").read_text())
     rows = [json.loads(line) for line in (args.run / "metrics.jsonl").read_text().splitlines()]
     val = [r for r in rows if r.get("split") == "val"]
-    best = min(val, key=lambda r: r["epe"])
+    select = config["train"].get("select", "epe")
+    meta_step = read_metadata(args.run / "best.safetensors")["step"]
+    best = next(r for r in val if r["step"] == meta_step)
     wall = os.path.getmtime(args.run / "last.safetensors") - os.path.getmtime(args.run / "config.json")
     meta = read_metadata(args.run / "best.safetensors")
     target = export_checkpoint(
@@ -44,18 +48,20 @@ def main() -> None:
         f"- **Variant**: `{meta['variant']}`, width `{meta['config']['width']}`, max disparity {meta['config']['max_disp']} px,"
         " full config in the checkpoint header (`ninet info`).",
         f"- **Command**: `{args.command}`",
-        f"- **Data**: `{train['data']}` — synthetic scenes rendered on the fly (exact disparity and normals), random"
+        f"- **Data**: `{train['data']}` — " + (args.data_note or "synthetic scenes rendered on the fly (exact disparity and normals), random"
         f" {train['crop'][0]}×{train['crop'][1]} crops; about 60 % of the surfaces textured with the photographs in"
         " `../shared/data/textures` (Kodak, scikit-image, Wikimedia Commons, Brodatz/USC-SIPI, DTD, BSD68, Set5/14,"
-        " Urban100, Sun-Hays80; licences per file in its `mapping.csv`, several research-use only), the rest procedural.",
-        f"- **Schedule**: {meta['step']} steps chosen by best held-out EPE (of {config['total_steps']}), batch {train['batch_size']},"
-        f" Adam lr {train['lr']:g} with the paper's milestones scaled to the run, {config['precision']} on {config['device']}.",
-        f"- **Wall time**: {wall / 60:.0f} min on the 2-core development VM (Intel Xeon with AMX), {time.strftime('%Y-%m-%d')}.",
-        f"- **Held-out synthetic validation** ({train['val_count']} scenes from the reserved seed range, {train['crop'][0]}×{train['crop'][1]}):"
-        f" EPE {best['epe']:.2f} px, bad-1 {best['bad1']:.1f} %, bad-3 {best['bad3']:.1f} % (step {best['step']}).",
+        " Urban100, Sun-Hays80; licences per file in its `mapping.csv`, several research-use only), the rest procedural."),
+        *([f"- **Started from**: {args.lineage}"] if args.lineage else []),
+        f"- **Schedule**: step {meta['step']} of {config['total_steps']}, chosen by the lowest mean validation {select}, batch"
+        f" {train['batch_size']}, crop {train['crop'][0]}×{train['crop'][1]}, Adam lr {train['lr']:g} with the paper's milestones"
+        f" scaled to the run, {config['precision']} on {config['device']}.",
+        f"- **Wall time**: {wall / 60:.0f} min on the 2-core development VM (Intel Xeon, AVX-512, no AMX), {time.strftime('%Y-%m-%d')}.",
+        f"- **Validation during training** ({', '.join(train['val']) or 'held-out synthetic scenes'}; at most"
+        f" {train['val_count']} pairs each): mean EPE {best['epe']:.2f} px, bad-2 {best['bad2']:.1f} %, bad-3 {best['bad3']:.1f} %"
+        f" (step {best['step']})" + "".join(f"; {label}: EPE {m['epe']:.2f} px, bad-2 {m['bad2']:.1f} %" for label, m in best.get("sets", {}).items()) + ".",
         "",
-        "This is a short CPU run: a first model so that `ninet infer`, `eval`, `pointcloud` and `demo` work",
-        "out of the box. It is far from the paper's accuracy; a longer run replaces it.",
+        "A short CPU run: far from the paper's accuracy; see the evaluation below for where it stands against SGBM.",
     ]
     if args.evaluation:
         lines += ["", args.evaluation.read_text().strip()]

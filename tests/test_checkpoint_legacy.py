@@ -14,8 +14,10 @@ from ninet.config import LEGACY_DEFAULTS, NINetConfig
 from ninet.models.attention import ErrorAttention
 from ninet.models.deform_conv import DeformConv2d
 
-BUNDLED = Path(ninet.__file__).parent / "weights" / "default.safetensors"
-#: the bundled model's outputs on the pair below, recorded with the code before issue 16's changes
+#: the model bundled until 2026-12-16 (v3, synthetic scenes only; the same git blob the package held),
+#: written before issue 16's config fields existed
+BUNDLED = Path(__file__).parent / "reference" / "bundled_v3.safetensors"
+#: its outputs on the pair below, recorded with the code before issue 16's changes
 REFERENCE = Path(__file__).parent / "reference" / "bundled_outputs.npz"
 #: the fields issue 16 added: no checkpoint written before it has them
 NEW_FIELDS = ("attention_map", "deformable_hourglass", "affinity_per_neighbour", "propagation_clamp")

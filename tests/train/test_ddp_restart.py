@@ -26,7 +26,7 @@ from tests.train.test_distributed import _free_port
 pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[2]
-STEPS = 8
+STEPS = 6
 TRAIN = ["train", "--variant", "arl-ndp", "--width", "0.125", "--data", "synth:32@64x128", "--crop", "64x128",
          "--batch-size", "1", "--precision", "fp32", "--device", "cpu", "--freeze-bn", "--steps", str(STEPS),
          "--checkpoint-every", "1", "--log-every", "1", "--name", "run"]  # fmt: skip

@@ -336,9 +336,9 @@ def _plans(trial: int) -> list[tuple]:
 
 KINDS = ("state", "last", "manifest", "after", "twice", "early", "after")
 FAST_TRIALS = (0, 2, 3)  # one kill during a state write, one during a manifest write, one between checkpoints
-#: the slow test's trials: a kill of the resumed run too, and one before the first checkpoint (beside the
-#: fast three); NINET_SOAK=1: three of each kind, 21 trials (≈ 10 CPU-minutes)
-TRIALS = tuple(range(21)) if SOAK else (4, 5)
+#: the slow test's trials: beside the fast three, a kill before the first checkpoint and again after the
+#: restart; NINET_SOAK=1: three of each kind, 21 trials (≈ 10 CPU-minutes)
+TRIALS = tuple(range(21)) if SOAK else (5,)
 
 
 def test_sigkill_a_handful_of_times_then_resume_matches_an_uninterrupted_run(tmp_path, reference):

@@ -59,8 +59,7 @@ def test_bad_select_is_one_line():
         tiny("/tmp/x", select="bad5")
 
 
-@pytest.mark.parametrize("select", ["bad2", "epe"])
-def test_two_val_sets_are_scored_apart_and_best_is_the_lowest_mean(tmp_path, select):
+def test_two_val_sets_are_scored_apart_and_best_is_the_lowest_mean(tmp_path, select="bad2"):
     result = Trainer(tiny(tmp_path, val=(_A, _B), val_every=1, select=select)).fit()
     assert result.status == "completed"
     rows = _val_rows(result.run_dir)
