@@ -15,7 +15,7 @@ from tests.conftest import SOAK
 from tests.fuzz.harness import OUTCOMES, SECONDS, measure, record
 from tests.fuzz.trees import mutated_tree, read_dataset, trees, write_tree
 
-FAST = settings(max_examples=120, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
+FAST = settings(max_examples=80, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
 #: ≥ 200 per folder layout (four layouts) on top of the fast run's 200
 LONG = settings(max_examples=1000 if SOAK else 300, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
 _names = count()

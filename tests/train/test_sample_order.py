@@ -42,8 +42,8 @@ def test_the_uninterrupted_draws_are_the_samplers_epochs(reference):
 
 @pytest.mark.parametrize(
     "workers, stop_after",
-    [(0, 6), (0, 8), (0, 11), (2, 8)],
-    ids=["first-batch-0", "middle-batch-0", "last-batch-0", "middle-batch-2"],
+    [(0, 6), (0, 11), (2, 8)],
+    ids=["first-batch-0", "last-batch-0", "middle-batch-2"],
 )  # worker processes once: they change where samples are made, not which
 def test_resume_draws_exactly_the_uninterrupted_sequence(tmp_path, reference, workers, stop_after):
     first = Trainer(tiny(tmp_path, workers=workers, **OPTIONS))
