@@ -27,7 +27,7 @@ def proxies_command(
     from rich.table import Table
 
     from ninet.data.proxies import INDEX
-    from ninet.data.roles import spec_roles
+    from ninet.data.roles import test_folders
     from ninet.data.spec import open_dataset
     from ninet.predict.batch import check_output_folder
     from ninet.pseudo_labels import compute_proxies
@@ -35,10 +35,9 @@ def proxies_command(
     if (out / INDEX).exists() and not overwrite:
         raise DataError(f"{out}: already a proxy folder ({INDEX}); pass --overwrite to replace it, or another -o")
     check_output_folder(out)
-    for folder, role in spec_roles(spec).items():
-        if role == "test":
-            err_console.print(f"[yellow]warning:[/] {spec}: '{folder}' is a test folder of the fixtures (report only);"
-                              " training on its proxies makes its numbers optimistic")  # fmt: skip
+    for folder in test_folders(spec):
+        err_console.print(f"[yellow]warning:[/] {spec}: '{folder}' is a test folder of the fixtures (report only);"
+                          " training on its proxies makes its numbers optimistic")  # fmt: skip
     total = len(open_dataset(spec, split="all"))
     with Progress(TextColumn("proxies"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), console=err_console,
                   disable=not err_console.is_terminal) as bar:  # fmt: skip

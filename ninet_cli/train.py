@@ -172,14 +172,13 @@ def train_command(
 
 def _warn_about_roles(config: TrainConfig) -> None:
     """A warning line for each test folder of the fixtures that a run would train or select on."""
-    from ninet.data.roles import spec_roles
+    from ninet.data.roles import test_folders
 
     for option, specs in (("--data", (config.data,)), ("--val", config.val)):
         for spec in specs:
-            for folder, role in spec_roles(spec).items():
-                if role == "test":
-                    err_console.print(f"[yellow]warning:[/] {option} {spec}: '{folder}' is a test folder of the fixtures"
-                                      " (report only): numbers on it after this run are no longer held out")  # fmt: skip
+            for folder in test_folders(spec):
+                err_console.print(f"[yellow]warning:[/] {option} {spec}: '{folder}' is a test folder of the fixtures"
+                                  " (report only): numbers on it after this run are no longer held out")  # fmt: skip
 
 
 def parse_milestones(text: str | None) -> tuple[float, ...] | None:

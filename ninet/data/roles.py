@@ -120,4 +120,15 @@ def spec_roles(spec: str) -> dict[str, str]:
     return found
 
 
-test_specs.__test__ = False  # a role, not a pytest test, wherever it is imported
+def test_folders(spec: str) -> list[str]:
+    """The test folders of the fixtures that ``spec`` reads (:func:`spec_roles`): training or selecting
+    on them spoils their numbers, so the commands that would warn.
+
+    >>> test_folders("kitti2015:/data/kitti2015,karlsruhe:/data/karlsruhe")
+    ['kitti2015']
+    """
+    return [folder for folder, role in spec_roles(spec).items() if role == "test"]
+
+
+test_specs.__test__ = False
+test_folders.__test__ = False  # a role, not a pytest test, wherever it is imported
