@@ -1,4 +1,5 @@
 import os
+import signal
 from pathlib import Path
 
 import pytest
@@ -20,9 +21,31 @@ torch.set_num_threads(THREADS)
 VARIANTS = list_variants()
 
 
+#: a test running longer than this fails, naming itself, instead of hanging the run (a stuck subprocess or lock)
+TEST_LIMIT_S = 3600 if SOAK else 600
+
+
 @pytest.fixture(autouse=True)
 def _seed():
     torch.manual_seed(0)
+
+
+@pytest.fixture(autouse=True)
+def _time_limit(request):
+    if not hasattr(signal, "SIGALRM"):  # not POSIX: no limit
+        yield
+        return
+
+    def expire(signum, frame):
+        raise TimeoutError(f"{request.node.nodeid} ran past {TEST_LIMIT_S} s (a hung subprocess or lock?)")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.alarm(TEST_LIMIT_S)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 @pytest.fixture

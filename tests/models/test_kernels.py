@@ -2,6 +2,13 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+
 import pytest
 import torch
 from torch import nn
@@ -262,9 +269,15 @@ def test_build_name_changes_with_the_cpu(monkeypatch):
     assert loader.build_name() != name
 
 
-def test_without_a_compiler_the_models_use_the_reference_path(monkeypatch):
+def fresh_loader(monkeypatch):
+    """A fresh process's loader state, restored afterwards."""
     for name, value in (("_tried", False), ("_module", None), ("_reason", None)):
-        monkeypatch.setattr(loader, name, value)  # a fresh process's loader state, restored afterwards
+        monkeypatch.setattr(loader, name, value)
+
+
+def test_without_a_compiler_the_models_use_the_reference_path(monkeypatch, tmp_path):
+    fresh_loader(monkeypatch)
+    monkeypatch.setenv(loader.ENV_CACHE, str(tmp_path))  # no finished build to import either
     monkeypatch.setenv("CXX", "ninet-no-such-compiler")
     assert not kernels.available() and "no C++ compiler" in kernels.reason()
     conv = nn.Conv2d(3, 4, 3, 1, 1)
@@ -273,3 +286,58 @@ def test_without_a_compiler_the_models_use_the_reference_path(monkeypatch):
     torch.testing.assert_close(got, conv(x), rtol=1e-5, atol=1e-5)
     with pytest.raises(NinetError, match="unavailable"):
         kernels.warp_right_to_left(torch.rand(1, 3, 2, 4), torch.zeros(1, 1, 2, 4))
+
+
+def test_a_build_removes_the_lock_file_a_killed_builder_left(monkeypatch, tmp_path):
+    monkeypatch.setenv(loader.ENV_CACHE, str(tmp_path))
+    folder = tmp_path / loader.build_name()
+    folder.mkdir()
+    (folder / "lock").touch()  # torch's FileBaton: while it exists, torch's build waits forever
+    seen = []
+
+    def compile_(name, directory):
+        seen.append((directory / "lock").exists())
+        (directory / f"{name}.so").touch()
+        return "compiled"
+
+    monkeypatch.setattr(loader, "_compile", compile_)
+    monkeypatch.setattr(loader, "_import", lambda name, library: "imported")
+    assert loader._build() == "compiled" and seen == [False]
+    assert loader._build() == "imported" and seen == [False]  # finished: imported without compiling again
+
+
+def test_a_killed_lock_holder_does_not_block_the_next_build(tmp_path):
+    import fcntl
+
+    path = tmp_path / "build.lock"
+    holder = subprocess.Popen(
+        [sys.executable, "-c", f"from ninet.models.kernels import loader; import time\n"
+         f"with loader.exclusive(__import__('pathlib').Path({str(path)!r})):\n print('held', flush=True); time.sleep(120)"],
+        stdout=subprocess.PIPE, text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with open(path) as handle, pytest.raises(BlockingIOError):
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)  # held while the holder lives
+    finally:
+        os.kill(holder.pid, signal.SIGKILL)
+        holder.wait(timeout=30)
+    acquired = threading.Event()
+
+    def take():
+        with loader.exclusive(path):
+            acquired.set()
+
+    threading.Thread(target=take, daemon=True).start()
+    assert acquired.wait(timeout=30)
+
+
+def test_a_finished_build_imports_without_a_compiler_or_the_lock(tmp_path):
+    kernels.extension()
+    built = loader.cache_root() / loader.build_name()
+    shutil.copytree(built, tmp_path / built.name, ignore=shutil.ignore_patterns("*.o"))
+    (tmp_path / built.name / "lock").touch()  # a stale torch lock: the import must not wait on it
+    env = {**os.environ, loader.ENV_CACHE: str(tmp_path), "CXX": "ninet-no-such-compiler"}
+    probe = "from ninet.models.kernels import loader; print(loader.available(), loader.reason())"
+    done = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, timeout=120)
+    assert done.stdout.split() == ["True", "None"], done.stderr
