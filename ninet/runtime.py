@@ -17,6 +17,7 @@ import ctypes.util
 import os
 import sys
 from dataclasses import dataclass
+from pathlib import Path
 
 import torch
 
@@ -122,12 +123,35 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(text)
 
 
-def cpu_has_bf16() -> bool:
-    """Whether this CPU runs bf16 natively (oneDNN's AMX or AVX512-BF16 path)."""
+def cpu_flags() -> frozenset[str] | None:
+    """The CPU's instruction-set flags (Linux ``/proc/cpuinfo``: ``flags`` on x86, ``Features`` on Arm);
+    None where they cannot be read."""
     try:
-        return bool(torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported())
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() in ("flags", "Features"):
+                return frozenset(value.split())
+    except OSError:
+        pass
+    return None
+
+
+#: x86 flags of native bf16 arithmetic; without them oneDNN still "supports" bf16 on AVX-512 by emulating
+#: it, about 3× slower than fp32 (measured on a 2-core AVX-512 Xeon without them: demo network 83 s vs 28 s)
+NATIVE_BF16_FLAGS = frozenset({"amx_bf16", "avx512_bf16"})
+
+
+def cpu_has_bf16() -> bool:
+    """Whether this CPU runs bf16 natively: oneDNN has a bf16 path and, where the flags can be read on x86,
+    the CPU has AMX-BF16 or AVX512-BF16 (not oneDNN's emulation on plain AVX-512)."""
+    try:
+        supported = bool(torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported())
     except (AttributeError, RuntimeError):
         return False
+    flags = cpu_flags()
+    if supported and flags is not None and "avx512f" in flags:  # x86 with AVX-512: emulated unless flagged
+        return bool(NATIVE_BF16_FLAGS & flags)
+    return supported
 
 
 def resolve_precision(name: str, device: torch.device) -> str:

@@ -9,7 +9,7 @@ import typer
 from rich.markup import escape
 
 from ninet.errors import NinetError
-from ninet_cli import ablate, bench, data, demo, finetune, infer, info, pointcloud, proxies, pseudo_normals, synth, train, variants
+from ninet_cli import ablate, adapt, bench, data, demo, finetune, infer, info, pointcloud, proxies, pseudo_normals, synth, train, variants
 from ninet_cli import eval as eval_cli
 from ninet_cli import export as export_cli
 from ninet_cli._util import err_console
@@ -27,6 +27,7 @@ app.add_typer(data.app, name="data")
 app.command("synth")(synth.synth_command)
 app.command("train")(train.train_command)
 app.command("finetune")(finetune.finetune_command)
+app.command("adapt")(adapt.adapt_command)
 app.command("infer")(infer.infer_command)
 app.command("export")(export_cli.export_command)
 app.command("demo")(demo.demo_command)

@@ -131,6 +131,10 @@ def train_command(
         " several. With --init, options that add or reshape weights fail to load."
     ))] = None,  # fmt: skip
     max_bad_steps: Annotated[int, typer.Option(help="Stop (exit 3) after this many consecutive non-finite steps.", min=1)] = 10,
+    loss: Annotated[Optional[list[str]], typer.Option("--loss", help=(
+        "A loss weight KEY=VALUE (a field of LossWeights: disparity, normal, confidence, photometric,"
+        " smoothness, …; e.g. photometric=1 smoothness=0.1 for sparse proxy ground truth); repeat for several."
+    ))] = None,  # fmt: skip
 ) -> int:
     """Train a variant; writes runs/NAME/ (config, metrics.jsonl, checkpoints, curves and prediction PNGs).
 
@@ -164,17 +168,34 @@ def train_command(
         crop=crop_hw, lr=explicit("lr", lr), precision=precision, device=device, workers=workers, seed=seed,
         freeze_bn=freeze_bn, checkpoint_every=checkpoint_every, log_every=log_every, val_every=val_every, out=out,
         name=name, init_checkpoint=str(init) if init is not None else None, milestones=parse_milestones(milestones),
-        max_bad_steps=max_bad_steps,
+        max_bad_steps=max_bad_steps, loss=parse_loss_weights(loss) if loss else None,
     )  # fmt: skip
     _warn_about_roles(config)
     return run_training(config)
+
+
+def parse_loss_weights(items: list[str]) -> dict[str, float]:
+    """``["photometric=1", "smoothness=0.1"]`` → LossWeights overrides; an unknown or non-numeric one → ConfigError."""
+    from dataclasses import fields
+
+    from ninet.train.losses import LossWeights
+
+    numeric = {f.name for f in fields(LossWeights) if f.type in ("float", float)}
+    values = parse_assignments(items, "--loss")
+    for key, value in values.items():
+        if key not in numeric:
+            raise ConfigError(f"--loss {key}: not a loss weight; known: {', '.join(sorted(numeric))}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0:
+            raise ConfigError(f"--loss {key}={value}: needs a number ≥ 0")
+    return {key: float(value) for key, value in values.items()}
 
 
 def _warn_about_roles(config: TrainConfig) -> None:
     """A warning line for each test folder of the fixtures that a run would train or select on."""
     from ninet.data.roles import test_folders
 
-    for option, specs in (("--data", (config.data,)), ("--val", config.val)):
+    mixed = (config.mix,) if config.mix else ()
+    for option, specs in (("--data", (config.data,)), ("--mix", mixed), ("--val", config.val)):
         for spec in specs:
             for folder in test_folders(spec):
                 err_console.print(f"[yellow]warning:[/] {option} {spec}: '{folder}' is a test folder of the fixtures"

@@ -4,6 +4,7 @@ import pytest
 import torch
 
 from ninet.errors import ConfigError
+from ninet import runtime
 from ninet.runtime import configure_cpu, resolve_device, resolve_precision, usable_cores
 
 
@@ -70,3 +71,28 @@ def test_devices_resolve():
 def test_zero_threads_is_refused():
     with pytest.raises(ConfigError, match="--threads 0"):
         configure_cpu(0)
+
+
+def test_native_bf16_is_read_from_the_cpu_flags_not_from_onednn_emulation(monkeypatch):
+    onednn = bool(torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    plain_avx512 = frozenset({"sse2", "avx2", "avx512f", "avx512bw", "avx512vl"})
+    monkeypatch.setattr(runtime, "cpu_flags", lambda: plain_avx512)
+    assert runtime.cpu_has_bf16() is False  # oneDNN emulates bf16 there, ~3× slower than fp32
+    assert resolve_precision("auto", torch.device("cpu")) == "fp32"
+    for native in ("amx_bf16", "avx512_bf16"):
+        monkeypatch.setattr(runtime, "cpu_flags", lambda: plain_avx512 | {native})
+        assert runtime.cpu_has_bf16() is onednn
+    monkeypatch.setattr(runtime, "cpu_flags", lambda: None)  # flags unreadable: oneDNN's answer
+    assert runtime.cpu_has_bf16() is onednn
+
+
+def test_cpu_flags_are_read_from_proc_cpuinfo():
+    import pathlib
+
+    info = pathlib.Path("/proc/cpuinfo")
+    if not info.exists():
+        pytest.skip("no /proc/cpuinfo")
+    line = next((l for l in info.read_text().splitlines() if l.split(":")[0].strip() in ("flags", "Features")), None)
+    if line is None:
+        pytest.skip("/proc/cpuinfo lists no flags")
+    assert runtime.cpu_flags() == frozenset(line.partition(":")[2].split())

@@ -55,6 +55,10 @@ class TrainConfig:
     model: NINetConfig = field(default_factory=lambda: get_config(DEFAULT_VARIANT))
     #: dataset spec(s) to train on; the default is synthetic scenes generated on the fly
     data: str = "synth"
+    #: a dataset spec mixed into ``data`` (``ninet adapt --mix SPEC@FRACTION``): ``mix_fraction`` of each
+    #: epoch's samples come from it (:class:`ninet.data.mix.MixedDataset`); None: ``data`` alone
+    mix: str | None = None
+    mix_fraction: float = 0.0
     #: dataset specs to validate on, each scored apart; empty: a fixed held-out synthetic set (or the
     #: data's val split). At most ``val_count`` pairs of each, evenly spaced through it
     val: tuple[str, ...] = ()
@@ -120,6 +124,10 @@ class TrainConfig:
                 return f"{option} must be a whole number ≥ {least}, got {value}"
         if not all(isinstance(v, str) and v.strip() for v in self.val):
             return f"--val takes dataset specs, got {list(self.val)}"
+        if self.mix is not None and not (isinstance(self.mix, str) and self.mix.strip()):
+            return f"--mix takes a dataset spec, got {self.mix!r}"
+        if self.mix is not None and not (isinstance(self.mix_fraction, (int, float)) and 0 < self.mix_fraction < 1):
+            return f"--mix {self.mix}: the fraction must lie strictly between 0 and 1, got {self.mix_fraction}"
         if self.select not in SELECT_METRICS:
             return f"--select must be one of {', '.join(SELECT_METRICS)}, got '{self.select}'"
         if not _positive(self.lr):

@@ -10,7 +10,7 @@ from ninet.train.config import TrainConfig
 
 
 def open_train_set(config: TrainConfig) -> Dataset:
-    """``config.data`` with random crops of ``config.crop``.
+    """``config.data`` with random crops of ``config.crop``, and ``config.mix`` mixed in at ``config.mix_fraction``.
 
     Raises:
         DataError: no pairs with ground truth, or images smaller than the crop.
@@ -26,6 +26,13 @@ def open_train_set(config: TrainConfig) -> Dataset:
     h, w = arrays["left"].shape[:2]
     if c.crop[0] > h or c.crop[1] > w:
         raise DataError(f"{c.data}: --crop {c.crop[0]}x{c.crop[1]} is larger than its images ({h}x{w})")
+    if c.mix is not None:
+        from ninet.data.mix import MixedDataset
+
+        extra = open_dataset(c.mix, split="train", transform=Augment(crop=c.crop), seed=c.seed)
+        if len(extra) == 0:
+            raise DataError(f"--mix {c.mix}: no training pairs with ground truth")
+        dataset = MixedDataset(dataset, extra, c.mix_fraction, f"{c.data} + {c.mix}@{c.mix_fraction:g}")
     return dataset
 
 

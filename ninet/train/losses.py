@@ -25,6 +25,7 @@ from ninet.data.pyramid import NUM_SCALES, batch_targets, check_mask, reduction_
 from ninet.errors import ConfigError, ShapeError
 from ninet.models.output import StereoOutput
 from ninet.shapes import check_shapes
+from ninet.train.self_supervised import photometric_loss, smoothness_loss
 
 
 @dataclass(frozen=True)
@@ -43,6 +44,10 @@ class LossWeights:
             mostly above C2 (any model early in training) drives every confidence to 0.
         max_disp: ground truth outside (0, max_disp) full-resolution pixels is ignored.
         smooth_l1_beta: β of the SmoothL1 (Huber) terms: quadratic below β, linear above.
+        photometric: λ_ph, weight of the photometric reconstruction term on the full-resolution
+            disparity (:mod:`ninet.train.self_supervised`); 0, the paper's loss: off. For pairs whose
+            ground truth is sparse (SGBM proxies).
+        smoothness: λ_sm, weight of the edge-aware smoothness term on the full-resolution disparity; 0: off.
     """
 
     scales: tuple[float, ...] = (1.0, 0.8, 0.8, 0.6)
@@ -54,6 +59,8 @@ class LossWeights:
     confidence_balanced: bool = True
     max_disp: float = 192.0
     smooth_l1_beta: float = 1.0
+    photometric: float = 0.0
+    smoothness: float = 0.0
 
 
 @dataclass
@@ -65,7 +72,8 @@ class LossTerms:
         terms: detached floats for logging: ``"disparity/s0"`` … ``"confidence/s3"`` are the
             unweighted per-scale terms L_d^s, L_n^s, L_c^s; ``"disparity"``, ``"normal"``,
             ``"confidence"`` their weighted sums Σ_s λ_s λ_x L_x^s (so they add up to ``"total"``,
-            also a key). A term the model has no output for is absent.
+            also a key). A term the model has no output for is absent, and so are ``"photometric"`` and
+            ``"smoothness"`` (λ_ph L_ph, λ_sm L_sm) while their weights are 0.
     """
 
     total: torch.Tensor
@@ -267,8 +275,25 @@ def _pyramid_loss(output: StereoOutput, batch: Any, weights: LossWeights, parts:
             )
         for p in parts:
             weighted[p] = weighted[p] + lam_s * lam[p] * per_scale[f"{p}/s{s}"]
-    total = sum(weighted.values())  # L = Σ_s λ_s (λ_d L_d^s + λ_n L_n^s + λ_c L_c^s)
+    if "disparity" in parts:
+        weighted.update(_unsupervised_terms(output, batch, weights))
+    total = sum(weighted.values())  # L = Σ_s λ_s (λ_d L_d^s + λ_n L_n^s + λ_c L_c^s) [+ λ_ph L_ph + λ_sm L_sm]
     return _finish(total, {**per_scale, **weighted})
+
+
+def _unsupervised_terms(output: StereoOutput, batch: Any, weights: LossWeights) -> dict[str, torch.Tensor]:
+    """λ_ph L_ph and λ_sm L_sm on the full-resolution disparity, those whose weight is not 0."""
+    terms: dict[str, torch.Tensor] = {}
+    if weights.photometric == 0 and weights.smoothness == 0:
+        return terms
+    device = output.disparities[0].device
+    left, right = batch.left.to(device), batch.right.to(device)
+    d = _fit(output.disparities[0], left[:, :1], "disparities[0]")
+    if weights.photometric != 0:
+        terms["photometric"] = weights.photometric * photometric_loss(left, right, d)
+    if weights.smoothness != 0:
+        terms["smoothness"] = weights.smoothness * smoothness_loss(d, left)
+    return terms
 
 
 class NINetLoss(torch.nn.Module):

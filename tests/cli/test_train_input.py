@@ -228,6 +228,9 @@ def test_init_without_variant_trains_the_checkpoints_own_architecture(tmp_path, 
         (["--set", "propagation_clamp=3"], ["propagation_clamp must be bool"]),
         (["--set", "affinity_normalisation=literal"], ["affinity_normalisation must be one of paper, nlspn"]),
         (["--val", "synth:2@64x128@val", "--val", "sceneflow:/no/such/val"], ["/no/such/val", "not a folder"]),
+        (["--loss", "photometrik=1"], ["--loss photometrik: not a loss weight", "photometric"]),
+        (["--loss", "smoothness=-1"], ["--loss smoothness=-1: needs a number ≥ 0"]),
+        (["--loss", "smoothness"], ["--loss 'smoothness'", "KEY=VALUE"]),
     ],
 )
 def test_bad_validation_and_model_options_are_one_line(tmp_path, capsys, args, fragments):
@@ -239,9 +242,13 @@ def test_bad_validation_and_model_options_are_one_line(tmp_path, capsys, args, f
 def test_set_changes_the_model_the_run_trains_and_records(tmp_path, capsys):
     out = tmp_path / "runs"
     args = ["train", *TINY, "--steps", "1", "--set", "propagation_clamp=false", "--set", "affinity_gamma=0.25",
+            "--loss", "photometric=0.5", "--loss", "smoothness=0.1",
             "--val", "synth:2@64x128@val", "--val", "synth:2@64x128@seed=3", "--out", str(out), "--name", "r"]  # fmt: skip
     assert main(args) == 0, capsys.readouterr().err
     saved = json.loads((out / "r" / "config.json").read_text())["train"]
+    assert saved["loss"] == {"photometric": 0.5, "smoothness": 0.1}
+    logged = [json.loads(line) for line in (out / "r" / "metrics.jsonl").read_text().splitlines()]
+    assert "photometric" in logged[0] and "smoothness" in logged[0], logged[0]
     assert saved["model"]["propagation_clamp"] is False and saved["model"]["affinity_gamma"] == 0.25
     assert saved["val"] == ["synth:2@64x128@val", "synth:2@64x128@seed=3"] and saved["select"] == "bad2"
     printed = capsys.readouterr()

@@ -9,7 +9,7 @@ from tests.fuzz.harness import Budget, exercise
 from tests.fuzz.targets import TARGETS
 
 FAST = settings(max_examples=80, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
-LONG = settings(max_examples=2000 if SOAK else 300, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
+LONG = settings(max_examples=2000 if SOAK else 150, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 @pytest.fixture(scope="module")

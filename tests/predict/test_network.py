@@ -42,7 +42,14 @@ def test_any_size_uint8_or_unit_float_gives_the_same_disparity():
         predictor.predict(left, right[:, :60])
 
 
-@pytest.mark.skipif(not runtime.cpu_has_bf16(), reason="this CPU has no native bf16")
+def _onednn_bf16() -> bool:
+    """oneDNN runs bf16 here, natively or emulated on AVX-512 (the same numbers, slower)."""
+    import torch
+
+    return bool(torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported())
+
+
+@pytest.mark.skipif(not _onednn_bf16(), reason="oneDNN has no bf16 path on this CPU")
 def test_bf16_fast_path_matches_fp32_on_the_flyingthings3d_fixture(fixtures):
     """bf16 stays close to fp32 for the same checkpoint on a real frame: mean |d_bf16 − d_fp32| ≤ 0.25 px.
 

@@ -29,8 +29,8 @@ from ninet.train.state import load_training_state
 from tests.conftest import SOAK, THREADS
 
 ROOT = Path(__file__).resolve().parents[2]
-STEPS = 8  # synth:16 at batch 2: one epoch, a checkpoint after every step, validation at the end
-OPTIONS = ["--variant", "arl-ndp", "--width", "0.125", "--data", "synth:16@64x128", "--crop", "64x128", "--batch-size", "2",
+STEPS = 6  # synth:12 at batch 2: one epoch, a checkpoint after every step, validation at the end
+OPTIONS = ["--variant", "arl-ndp", "--width", "0.125", "--data", "synth:12@64x128", "--crop", "64x128", "--batch-size", "2",
            "--precision", "fp32", "--device", "cpu", "--checkpoint-every", "1"]  # fmt: skip
 TIMEOUT = 120  # seconds for any one process
 

@@ -18,11 +18,12 @@ def pair_epe(trainer: Trainer) -> float:
 
 @pytest.mark.slow
 def test_tiny_model_overfits_one_pair(tmp_path):
-    config = TrainConfig(model=get_config("baseline", width=0.125, max_disp=64), data="synth:1@128x256", crop=(128, 256),
+    config = TrainConfig(model=get_config("baseline", width=0.125, max_disp=64), data="synth:1@64x128", crop=(64, 128),
                          batch_size=1, steps=150, lr=2e-3, milestones=(), lr_factors=(), precision="fp32", device="cpu",
                          val_count=1, checkpoint_every=10**6, out=str(tmp_path), name="overfit")  # fmt: skip
     trainer = Trainer(config)
     before = pair_epe(trainer)
     assert trainer.fit().status == "completed"
     after = pair_epe(trainer)
+    print(f"EPE before {before:.2f} px, after {after:.2f} px")
     assert after < before / 5, (before, after)

@@ -31,6 +31,7 @@ from types import ModuleType
 import torch
 
 from ninet.errors import NinetError
+from ninet.runtime import cpu_flags
 
 log = logging.getLogger(__name__)
 
@@ -59,14 +60,8 @@ def enabled() -> bool:
 
 def _cpu_flags() -> str:
     """The CPU's instruction-set flags (Linux ``/proc/cpuinfo``), else the platform's processor string."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            key, _, value = line.partition(":")
-            if key.strip() in ("flags", "Features"):
-                return " ".join(sorted(value.split()))
-    except OSError:
-        pass
-    return platform.processor()
+    flags = cpu_flags()
+    return " ".join(sorted(flags)) if flags is not None else platform.processor()
 
 
 def build_name() -> str:

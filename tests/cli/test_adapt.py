@@ -1,0 +1,58 @@
+"""ninet adapt: a checkpoint trained further on proxy pairs with synthetic ones mixed in."""
+
+import json
+
+import pytest
+
+import ninet
+from ninet_cli.adapt import parse_mix
+from ninet_cli.main import main
+from ninet.errors import ConfigError
+from tests.cli.test_train_input import refused
+from tests.data.test_proxies import _folder_pairs
+
+
+@pytest.fixture
+def tiny_checkpoint(tmp_path):
+    return ninet.save_checkpoint(tmp_path / "tiny.safetensors", ninet.create_model("ndp", width=0.125, max_disp=32))
+
+
+def test_parse_mix_takes_the_share_after_the_last_at():
+    assert parse_mix("synth@0.3") == ("synth", 0.3)
+    assert parse_mix("synth:500@320x640@seed=7@0.25") == ("synth:500@320x640@seed=7", 0.25)
+    for bad, fragment in (("synth", "SPEC@FRACTION"), ("synth@320x640", "SPEC@FRACTION"), ("synth@1.5", "strictly between")):
+        with pytest.raises(ConfigError, match=fragment):
+            parse_mix(bad)
+
+
+def test_adapt_trains_on_proxies_with_synthetic_pairs_mixed_in(tmp_path, capsys, tiny_checkpoint):
+    pairs = _folder_pairs(tmp_path / "pairs")
+    assert main(["proxies", pairs, "-o", str(tmp_path / "proxies"), "--max-disp", "32"]) == 0
+    out = tmp_path / "runs"
+    args = ["adapt", "--from", str(tiny_checkpoint), "--data", f"proxy:{tmp_path / 'proxies'}", "--mix", "synth:4@64x128@0.5",
+            "--steps", "2", "--crop", "64x128", "--precision", "fp32", "--device", "cpu", "--val-every", "0",
+            "--val", "synth:2@64x128@val", "--loss", "smoothness=0.2", "--out", str(out), "--name", "a"]  # fmt: skip
+    assert main(args) == 0, capsys.readouterr().err
+    saved = json.loads((out / "a" / "config.json").read_text())["train"]
+    assert saved["mix"] == "synth:4@64x128" and saved["mix_fraction"] == 0.5
+    assert saved["loss"] == {"photometric": 1.0, "smoothness": 0.2} and saved["init_checkpoint"] == str(tiny_checkpoint)
+    assert saved["model"]["name"] == "ndp" and saved["model"]["max_disp"] == 32
+    assert saved["milestones"] == [0.5, 0.75, 0.9]  # adapt's fine-tuning schedule, not the paper's early drops
+    rows = [json.loads(line) for line in (out / "a" / "metrics.jsonl").read_text().splitlines()]
+    assert "photometric" in rows[0] and "smoothness" in rows[0]
+    assert (out / "a" / "best.safetensors").is_file()
+
+
+@pytest.mark.parametrize(
+    "args, fragments",
+    [
+        ([], ["needs --from CKPT and --data SPEC"]),
+        (["--from", "/no/such.safetensors", "--data", "synth:2@64x128"], ["/no/such.safetensors"]),
+        (["--from", "{ckpt}", "--data", "synth:2@64x128", "--mix", "synth"], ["--mix 'synth'", "SPEC@FRACTION"]),
+        (["--from", "{ckpt}", "--data", "synth:2@64x128", "--loss", "photometrik=1"], ["not a loss weight"]),
+    ],
+)
+def test_bad_adapt_input_is_one_line(tmp_path, capsys, tiny_checkpoint, args, fragments):
+    args = [a.replace("{ckpt}", str(tiny_checkpoint)) for a in args]
+    refused(capsys, ["adapt", *args, "--out", str(tmp_path / "runs"), "--name", "a"], *fragments)
+    assert not (tmp_path / "runs").exists()
