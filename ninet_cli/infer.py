@@ -41,6 +41,11 @@ def infer_command(
     tile: Annotated[str, typer.Option(
         help="auto: run a pair too large for the memory in overlapping tiles; off: never (refuse it); HxW: tiles of that size.",
     )] = "auto",  # fmt: skip
+    adapt: Annotated[int, typer.Option(
+        help="Test-time adaptation: this many self-supervised steps (photometric + smoothness) on each pair before"
+             " predicting it, from the loaded weights every time (0: off).", min=0,
+    )] = 0,  # fmt: skip
+    adapt_lr: Annotated[float, typer.Option(help="Adam's learning rate of --adapt.")] = 5e-5,
 ) -> None:
     """Predict disparity (disp.npy/.png, disp_kitti.png), normals and confidence at the input's exact size.
 
@@ -54,8 +59,10 @@ def infer_command(
     pairs = find_pairs(left, right, left_glob, right_glob)
     check_output_folder(out, [name for name, _, _ in pairs])
     predictor = open_infer_predictor(checkpoint, onnx, variant, device, precision, max_disp, tile)
-    if predictor.notice:
-        err_console.print(f"note: {predictor.notice}", highlight=False)
+    if adapt:
+        from ninet.train.pair_adaptation import AdaptingPredictor
+
+        predictor = AdaptingPredictor(predictor, adapt, lr=adapt_lr)
     total_start = time.perf_counter()
     with Progress(TextColumn("inferring"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), console=err_console,
                   transient=True, disable=len(pairs) == 1 or not err_console.is_terminal) as bar:  # fmt: skip
@@ -68,10 +75,15 @@ def infer_command(
         where = out if len(pairs) == 1 else f"{out}/<name>/"
         console.print(f"{plural(done, 'pair')} at {w}×{h} → {where}: {', '.join(result.written)}", highlight=False)
         console.print(
-            f"model {predictor.source} on {predictor.device} {predictor.precision}: median {statistics.median(result.seconds):.3f} s/pair"
+            f"model {predictor.source} on {predictor.device} {predictor.precision}"
+            f"{f' ({predictor.notice})' if predictor.notice else ''}: median {statistics.median(result.seconds):.3f} s/pair"
             f" (network), {(time.perf_counter() - total_start) / len(pairs):.3f} s/pair end to end",
             highlight=False,
         )
+    if adapt and predictor.log.step_seconds:
+        first, last = statistics.mean(predictor.log.first_loss), statistics.mean(predictor.log.last_loss)
+        console.print(f"adapted {adapt} step{'s' if adapt > 1 else ''} per pair: median {predictor.log.median_step_seconds():.3f} s/step,"
+                      f" self-supervised loss {first:.4f} → {last:.4f} (mean over pairs)", highlight=False)  # fmt: skip
     if result.failures:
         for line in result.failures:
             err_console.print(f"[bold red]error:[/] {escape(line)}", markup=True, highlight=False)

@@ -87,7 +87,7 @@ class NetworkPredictor:
         self.precision = resolve_precision(precision, self.device)
         self.notice = None
         if precision == "auto" and self.device.type == "cpu" and self.precision == "fp32":
-            self.notice = "this CPU has no native bf16 (AMX / AVX512-BF16): running in fp32, expect ≈3× slower"
+            self.notice = "no native bf16 on this CPU (AMX-BF16 / AVX512-BF16): fp32, the faster choice here"
         if compile_mode == "reduce-overhead" and self.device.type != "cuda":
             raise ConfigError("--cuda-graphs needs --device cuda")
         self.source = source

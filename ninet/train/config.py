@@ -25,7 +25,7 @@ DEVICES = ("auto", "cpu", "cuda")
 
 #: the length of a ``ninet train`` run that names neither ``--steps``, ``--epochs`` nor a preset:
 #: about an hour on a 2-core CPU at the defaults (lite arl-ndp, batch 4, crop 256×512, synthetic
-#: scenes, bf16 autocast where oneDNN offers it). Measured on the 2-core development machine
+#: scenes), measured in emulated bf16 (before auto picked fp32 on CPUs without native bf16) on the 2-core development machine
 #: (AVX-512, no AMX), approximate because the machine was shared (load average ≈ 10): one step
 #: took 40–44 s of CPU time over its 2 threads, i.e. ≈ 22 s of wall time uncontended, so 150 steps
 #: ≈ 55 min (under that load the wall time was 100–200 s a step). One epoch of the default
