@@ -54,8 +54,8 @@ def main() -> None:
         " Urban100, Sun-Hays80; licences per file in its `mapping.csv`, several research-use only), the rest procedural."),
         *([f"- **Started from**: {args.lineage}"] if args.lineage else []),
         f"- **Schedule**: step {meta['step']} of {config['total_steps']}, chosen by the lowest mean validation {select}, batch"
-        f" {train['batch_size']}, crop {train['crop'][0]}×{train['crop'][1]}, Adam lr {train['lr']:g} with the paper's milestones"
-        f" scaled to the run, {config['precision']} on {config['device']}.",
+        f" {train['batch_size']}, crop {train['crop'][0]}×{train['crop'][1]}, Adam lr {train['lr']:g}, ×{', ×'.join(f'{f:g}' for f in train['lr_factors'])}"
+        f" from {', '.join(f'{m:g}' for m in train['milestones'])} of the run, {config['precision']} on {config['device']}.",
         f"- **Wall time**: {wall / 60:.0f} min on the 2-core development VM (Intel Xeon, AVX-512, no AMX), {time.strftime('%Y-%m-%d')}.",
         f"- **Validation during training** ({', '.join(train['val']) or 'held-out synthetic scenes'}; at most"
         f" {train['val_count']} pairs each): mean EPE {best['epe']:.2f} px, bad-2 {best['bad2']:.1f} %, bad-3 {best['bad3']:.1f} %"
