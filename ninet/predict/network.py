@@ -93,6 +93,10 @@ class NetworkPredictor:
         self.source = source
         self.memory_format = memory_format(self.precision, self.device)
         self.model = model.to(self.device, memory_format=self.memory_format).float()
+        if self.device.type == "cpu":
+            from ninet.models import kernels
+
+            kernels.available()  # a first build of the fused kernels (once per machine) here, not inside a timed forward
         self._forward = self.model
         if compile_mode is not None:
             self._forward = torch.compile(self.model, mode=None if compile_mode == "default" else compile_mode, dynamic=False)
