@@ -17,7 +17,7 @@ import typer
 from ninet.errors import ConfigError
 from ninet.train.config import SELECT_METRICS, TrainConfig
 from ninet_cli._util import Device, Precision
-from ninet_cli.train import _warn_about_roles, given_options, parse_crop, parse_loss_weights, parse_milestones, run_training
+from ninet_cli.train import warn_about_roles, given_options, parse_crop, parse_loss_weights, parse_milestones, resume_run, run_training
 
 #: the self-supervised weights ``ninet adapt`` starts from (``--loss`` replaces them one by one)
 ADAPT_LOSS = {"photometric": 1.0, "smoothness": 0.1}
@@ -72,10 +72,7 @@ def adapt_command(
     """
     given = given_options(ctx)
     if resume is not None:
-        conflicts = [option for key, option in given.items() if key not in ("resume", "steps")]
-        if conflicts:
-            raise ConfigError(f"--resume {resume}: a resumed run keeps the config it started with; drop {', '.join(conflicts)}")
-        return run_training(resume, steps if "steps" in given else None)
+        return resume_run(resume, given, steps)
     if from_ is None or not data:
         raise ConfigError("ninet adapt needs --from CKPT and --data SPEC (e.g. --data proxy:DIR from ninet proxies)")
     from ninet.checkpoint import read_config
@@ -88,5 +85,5 @@ def adapt_command(
         checkpoint_every=checkpoint_every, log_every=log_every, val_every=val_every, out=out, name=name,
         init_checkpoint=str(from_), loss={**ADAPT_LOSS, **parse_loss_weights(loss or [])},
     )  # fmt: skip
-    _warn_about_roles(config)
+    warn_about_roles(config)
     return run_training(config)

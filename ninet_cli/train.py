@@ -144,11 +144,7 @@ def train_command(
     """
     given = given_options(ctx)
     if resume is not None:
-        conflicts = [option for key, option in given.items() if key not in ("resume", "steps")]
-        if conflicts:
-            raise ConfigError(f"--resume {resume}: a resumed run keeps the config it started with; drop"
-                              f" {', '.join(conflicts)} (only --steps, the run's new total length, may be given)")  # fmt: skip
-        return run_training(resume, steps if "steps" in given else None)
+        return resume_run(resume, given, steps)
     from ninet.registry import get_config
 
     model = get_config(variant, width=width)  # unknown variant → the known names
@@ -170,8 +166,17 @@ def train_command(
         name=name, init_checkpoint=str(init) if init is not None else None, milestones=parse_milestones(milestones),
         max_bad_steps=max_bad_steps, loss=parse_loss_weights(loss) if loss else None,
     )  # fmt: skip
-    _warn_about_roles(config)
+    warn_about_roles(config)
     return run_training(config)
+
+
+def resume_run(resume: Path, given: dict[str, str], steps: int) -> int:
+    """``--resume RUN`` (of ``train`` or ``adapt``): the run's own config; only ``--steps`` may be given with it."""
+    conflicts = [option for key, option in given.items() if key not in ("resume", "steps")]
+    if conflicts:
+        raise ConfigError(f"--resume {resume}: a resumed run keeps the config it started with; drop"
+                          f" {', '.join(conflicts)} (only --steps, the run's new total length, may be given)")  # fmt: skip
+    return run_training(resume, steps if "steps" in given else None)
 
 
 def parse_loss_weights(items: list[str]) -> dict[str, float]:
@@ -190,7 +195,7 @@ def parse_loss_weights(items: list[str]) -> dict[str, float]:
     return {key: float(value) for key, value in values.items()}
 
 
-def _warn_about_roles(config: TrainConfig) -> None:
+def warn_about_roles(config: TrainConfig) -> None:
     """A warning line for each test folder of the fixtures that a run would train or select on."""
     from ninet.data.roles import test_folders
 

@@ -25,7 +25,7 @@ from ninet.data.pyramid import NUM_SCALES, batch_targets, check_mask, reduction_
 from ninet.errors import ConfigError, ShapeError
 from ninet.models.output import StereoOutput
 from ninet.shapes import check_shapes
-from ninet.train.self_supervised import photometric_loss, smoothness_loss
+from ninet.train.self_supervised import self_supervised_terms
 
 
 @dataclass(frozen=True)
@@ -283,17 +283,12 @@ def _pyramid_loss(output: StereoOutput, batch: Any, weights: LossWeights, parts:
 
 def _unsupervised_terms(output: StereoOutput, batch: Any, weights: LossWeights) -> dict[str, torch.Tensor]:
     """λ_ph L_ph and λ_sm L_sm on the full-resolution disparity, those whose weight is not 0."""
-    terms: dict[str, torch.Tensor] = {}
     if weights.photometric == 0 and weights.smoothness == 0:
-        return terms
+        return {}
     device = output.disparities[0].device
     left, right = batch.left.to(device), batch.right.to(device)
     d = _fit(output.disparities[0], left[:, :1], "disparities[0]")
-    if weights.photometric != 0:
-        terms["photometric"] = weights.photometric * photometric_loss(left, right, d)
-    if weights.smoothness != 0:
-        terms["smoothness"] = weights.smoothness * smoothness_loss(d, left)
-    return terms
+    return self_supervised_terms(left, right, d, weights.photometric, weights.smoothness)
 
 
 class NINetLoss(torch.nn.Module):

@@ -21,7 +21,7 @@ import torch
 from ninet.errors import ConfigError
 from ninet.io.prediction import Prediction
 from ninet.predict.network import NetworkPredictor
-from ninet.train.self_supervised import photometric_loss, smoothness_loss
+from ninet.train.self_supervised import self_supervised_terms
 
 #: the largest (H, W) the adaptation steps see: a centre crop of a larger pair
 MAX_CROP = (384, 768)
@@ -80,7 +80,7 @@ class AdaptingPredictor:
     def loss(self, left: torch.Tensor, right: torch.Tensor) -> torch.Tensor:
         """λ_ph L_ph + λ_sm L_sm of the model's full-resolution disparity on (1, 3, H, W) images in [0, 1]."""
         d = self.predictor.model(left, right).disparity.float()
-        return self.photometric * photometric_loss(left, right, d) + self.smoothness * smoothness_loss(d, left)
+        return sum(self_supervised_terms(left, right, d, self.photometric, self.smoothness).values())
 
     def _adapt(self, left: np.ndarray, right: np.ndarray) -> None:
         from ninet.runtime import autocast

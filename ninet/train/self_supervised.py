@@ -140,3 +140,20 @@ def smoothness_loss(disparity: torch.Tensor, image: torch.Tensor) -> torch.Tenso
     image_dx = (image[..., :, 1:] - image[..., :, :-1]).abs().mean(dim=1, keepdim=True)
     image_dy = (image[..., 1:, :] - image[..., :-1, :]).abs().mean(dim=1, keepdim=True)
     return (grad_dx * torch.exp(-image_dx)).mean() + (grad_dy * torch.exp(-image_dy)).mean()
+
+
+def self_supervised_terms(left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor, photometric: float,
+                          smoothness: float) -> dict[str, torch.Tensor]:  # fmt: skip
+    """``{"photometric": λ_ph L_ph, "smoothness": λ_sm L_sm}``, each only where its weight is not 0.
+
+    Args:
+        left, right: (B, C, H, W) images in [0, 1].
+        disparity: (B, 1, H, W) left disparity, pixels.
+        photometric, smoothness: λ_ph and λ_sm.
+    """
+    terms: dict[str, torch.Tensor] = {}
+    if photometric != 0:
+        terms["photometric"] = photometric * photometric_loss(left, right, disparity)
+    if smoothness != 0:
+        terms["smoothness"] = smoothness * smoothness_loss(disparity, left)
+    return terms
