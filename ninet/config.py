@@ -35,6 +35,8 @@ MAX_PROPAGATION_ITERATIONS = 64
 MAX_DYNAMIC_KERNEL = 31
 AFFINITY_NORMALISATIONS = ("paper", "nlspn")
 ATTENTION_MAPS = ("spatial", "channel")
+#: what the 1/8 correlation reads: the encoder's features as they are, or domain-normalised (DSMNet)
+CORRELATION_NORMS = ("none", "domain")
 #: the gain of the authors' unnormalised Scharr kernel over a true derivative (Σ|w|/2 of
 #: [[-3,0,3],[-10,0,10],[-3,0,3]]; ``ninet.data.normals.gradient_kernels``)
 AUTHORS_KERNEL_GAIN = 32.0
@@ -89,6 +91,10 @@ class NINetConfig:
     separate_normal_encoder: bool = False
     #: freeze the normal sub-net's weights (the authors' code trains it separately) [C]
     freeze_normal: bool = False
+    #: the features Eq. 1 correlates: "none" = the encoder's conv3 as it is (the paper); "domain" =
+    #: DSMNet's domain normalisation (instance norm per channel, then unit length over the channels
+    #: per pixel), so the volume holds cosine similarities, free of image contrast and colour [R]
+    correlation_norm: str = "none"
     #: EDNet squeezed 3-D concatenation volume beside the correlation, +24 channels [C]
     squeezed_volume: bool = False
     #: k of the k×k dynamic filter (Eq. 8)
@@ -104,6 +110,8 @@ class NINetConfig:
             raise ConfigError(f"propagation must be one of {', '.join(PROPAGATIONS)}, got '{self.propagation}'")
         if self.attention_map not in ATTENTION_MAPS:
             raise ConfigError(f"attention_map must be one of {', '.join(ATTENTION_MAPS)}, got '{self.attention_map}'")
+        if self.correlation_norm not in CORRELATION_NORMS:
+            raise ConfigError(f"correlation_norm must be one of {', '.join(CORRELATION_NORMS)}, got '{self.correlation_norm}'")
         if self.affinity_normalisation not in AFFINITY_NORMALISATIONS:
             raise ConfigError(
                 f"affinity_normalisation must be one of {', '.join(AFFINITY_NORMALISATIONS)},"

@@ -17,7 +17,18 @@ import typer
 from ninet.errors import ConfigError
 from ninet.train.config import SELECT_METRICS, TrainConfig
 from ninet_cli._util import Device, Precision
-from ninet_cli.train import warn_about_roles, given_options, parse_crop, parse_loss_weights, parse_milestones, resume_run, run_training
+from ninet_cli.train import (
+    AUGMENT_HELP,
+    REINIT_HELP,
+    given_options,
+    parse_assignments,
+    parse_crop,
+    parse_loss_weights,
+    parse_milestones,
+    resume_run,
+    run_training,
+    warn_about_roles,
+)
 
 #: the self-supervised weights ``ninet adapt`` starts from (``--loss`` replaces them one by one)
 ADAPT_LOSS = {"photometric": 1.0, "smoothness": 0.1}
@@ -56,6 +67,12 @@ def adapt_command(
     loss: Annotated[Optional[list[str]], typer.Option("--loss", help=(
         "A loss weight KEY=VALUE; adapt's defaults are photometric=1 smoothness=0.1 (0 switches one off)."
     ))] = None,  # fmt: skip
+    augment: Annotated[Optional[list[str]], typer.Option("--augment", help=AUGMENT_HELP)] = None,
+    reinit: Annotated[Optional[list[str]], typer.Option("--reinit", help=REINIT_HELP)] = None,
+    set_: Annotated[Optional[list[str]], typer.Option("--set", help=(
+        "A model option KEY=VALUE changed from the checkpoint's config (e.g. correlation_norm=domain); options that"
+        " add or reshape weights fail to load."
+    ))] = None,  # fmt: skip
     precision: Precision = "auto",
     device: Device = "auto",
     seed: Annotated[int, typer.Option(help="Seed of data order and augmentation.")] = 0,
@@ -78,12 +95,15 @@ def adapt_command(
     from ninet.checkpoint import read_config
 
     model = read_config(from_)  # a missing or foreign file → one line naming it, before anything is created
+    if set_:
+        model = model.replace(**parse_assignments(set_))
     mix_spec, fraction = parse_mix(mix) if mix is not None else (None, 0.0)
     config = TrainConfig(
         model=model, data=data, mix=mix_spec, mix_fraction=fraction, val=tuple(val or ()), select=select, steps=steps,
         batch_size=batch_size, crop=parse_crop(crop), lr=lr, milestones=parse_milestones(milestones), precision=precision, device=device, seed=seed,
         checkpoint_every=checkpoint_every, log_every=log_every, val_every=val_every, out=out, name=name,
         init_checkpoint=str(from_), loss={**ADAPT_LOSS, **parse_loss_weights(loss or [])},
+        augment=parse_assignments(augment or [], "--augment"), reinit=tuple(reinit or ()),
     )  # fmt: skip
     warn_about_roles(config)
     return run_training(config)

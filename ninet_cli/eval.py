@@ -37,6 +37,17 @@ def _counts(counts: dict[str, int]) -> str:
     return ", ".join(f"{k} ×{v}" for k, v in counts.items())
 
 
+def confidence_line(c: dict[str, Any]) -> str:
+    """``confidence > 0.5 on 12.3 % of the pixels: bad-2 20.1 % vs 60.2 % below (×0.33); sparsification AUC …``."""
+    pct = lambda v: "–" if v is None else f"{v:.1f} %"  # noqa: E731
+    ratio = f" (×{c['ratio']:.2f})" if c["ratio"] is not None else ""
+    return (
+        f"confidence > {c['threshold']:g} on {pct(c['high_share'])} of the pixels: bad-{c['tau']:g} {pct(c['high_bad'])}"
+        f" vs {pct(c['low_bad'])} below{ratio}; sparsification AUC {c['auc']:.1f} % (oracle {c['oracle_auc']:.1f},"
+        f" no ranking {c['bad']:.1f})"
+    )
+
+
 def method_line(report: EvalReport) -> str:
     """What ran: ``"network PATH (variant V, width W), fp32 on cpu"`` or ``"OpenCV SGBM, holes filled"``."""
     if report.method == "network":
@@ -188,6 +199,12 @@ def eval_command(
         console.print(f"raw SGBM density {100 * report.density:.1f} % (the rest filled)", highlight=False)
     if report.normal_source is not None:
         console.print(f"normals: {report.normal_source}", highlight=False)
+    if report.confidence is not None:
+        console.print(confidence_line(report.confidence), highlight=False)
+    spread = report.normal_spread or {}
+    if spread.get("pred") is not None:
+        gt = f", ground truth {spread['gt']:.1f}°" if spread.get("gt") is not None else ""
+        console.print(f"normal spread (median angle to the mean normal): predicted {spread['pred']:.1f}°{gt}", highlight=False)
     for skipped in report.skipped:
         console.print(f"[yellow]•[/] skipped {skipped}", highlight=False)
     if csv is not None:

@@ -21,6 +21,14 @@ DIVERGED_EXIT = 3
 _SCENEFLOW = PRESETS["sceneflow"]
 _METRIC_NAMES = {"bad1": "bad-1", "bad2": "bad-2", "bad3": "bad-3", "d1": "D1", "epe": "EPE"}
 _CROP = f"{TrainConfig.crop[0]}x{TrainConfig.crop[1]}"
+REINIT_HELP = (
+    "A part of the model to start afresh after --init/--from loads (e.g. confidence: every scale's confidence head);"
+    " repeat for several."
+)
+AUGMENT_HELP = (
+    "An augmentation KEY=VALUE (a field of ninet.data.augment.Augment: greyscale=0.1, blur=0.3, noise=3,"
+    " jpeg=0.3, vertical_shift=1, scale=0.8,1.2, …; ranges as min,max); repeat for several."
+)
 
 
 def given_options(ctx: typer.Context) -> dict[str, str]:
@@ -135,6 +143,8 @@ def train_command(
         "A loss weight KEY=VALUE (a field of LossWeights: disparity, normal, confidence, photometric,"
         " smoothness, …; e.g. photometric=1 smoothness=0.1 for sparse proxy ground truth); repeat for several."
     ))] = None,  # fmt: skip
+    augment: Annotated[Optional[list[str]], typer.Option("--augment", help=AUGMENT_HELP)] = None,
+    reinit: Annotated[Optional[list[str]], typer.Option("--reinit", help=REINIT_HELP)] = None,
 ) -> int:
     """Train a variant; writes runs/NAME/ (config, metrics.jsonl, checkpoints, curves and prediction PNGs).
 
@@ -165,6 +175,7 @@ def train_command(
         freeze_bn=freeze_bn, checkpoint_every=checkpoint_every, log_every=log_every, val_every=val_every, out=out,
         name=name, init_checkpoint=str(init) if init is not None else None, milestones=parse_milestones(milestones),
         max_bad_steps=max_bad_steps, loss=parse_loss_weights(loss) if loss else None,
+        augment=parse_assignments(augment, "--augment") if augment else None, reinit=tuple(reinit or ()),
     )  # fmt: skip
     warn_about_roles(config)
     return run_training(config)

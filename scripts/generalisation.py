@@ -63,8 +63,22 @@ def _section(lines: list[str], label: str, spec_template: str, metrics, models: 
                 wins, total = wins + better, total + 1
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
         print(f"{label}: {name} {[metric(report, k) for k, _, _ in metrics]}", file=sys.stderr)
-    lines.append("")
+    lines += ["", *_heads_table(rows), ""]
     return wins, total
+
+
+def _heads_table(rows: dict) -> list[str]:
+    """Does each method's confidence rank its errors, and do its normals vary (``ninet.eval.confidence``, ``normal_spread``)?"""
+    f = lambda v, d=1: "–" if v is None else f"{v:.{d}f}"  # noqa: E731
+    out = ["| method | confidence > 0.5: share % | bad-2 % above / below (ratio) | sparsification AUC % (oracle, none) | normal spread ° (GT) |",
+           "|---|---:|---:|---:|---:|"]  # fmt: skip
+    for name, report in rows.items():
+        c, n = report.get("confidence"), report.get("normal_spread") or {}
+        conf = ("–", "–", "–") if c is None else (
+            f(c["high_share"]), f"{f(c['high_bad'])} / {f(c['low_bad'])} ({f(c['ratio'], 2)})",
+            f"{f(c['auc'])} ({f(c['oracle_auc'])}, {f(c['bad'])})")  # fmt: skip
+        out.append(f"| {name} | {conf[0]} | {conf[1]} | {conf[2]} | {f(n.get('pred'), 2)} ({f(n.get('gt'), 2)}) |")
+    return out
 
 
 def main() -> None:
@@ -86,7 +100,12 @@ def main() -> None:
         "SGBM: OpenCV semi-global matching (3-way, holes filled), searching the scene's ndisp or 192 px. "
         "Same pairs, ground truth and regions for every method (`ninet eval`). Lower is better everywhere; **bold** = better than SGBM. "
         "`FIXTURES` is the fixtures folder (`../shared/data` beside the checkout; research licences, not in this repository). "
-        "The validation sets may select checkpoints; the test sets are report only (`ninet.data.roles`).",
+        "The validation sets may select checkpoints; the test sets are report only (`ninet.data.roles`). "
+        "Under each table, the other two outputs: whether the confidence ranks the errors (share of pixels above 0.5, "
+        "bad-2 above and below, the sparsification AUC with the oracle's and that of no ranking; SGBM's confidence is 1 "
+        "where it matched, 0 where a hole was filled; `ninet.eval.confidence`) and the normal spread (median angle to "
+        "the image's mean normal, mean over images; the ground truth's in brackets where the set has it; a constant "
+        "normal map spreads 0°).",
         "",
     ]
     wins, total = 0, 0

@@ -1,17 +1,24 @@
 """Training augmentation, applied consistently to images, disparity, normals and masks.
 
 Order: optional scaling (disparity values rescaled), random crop (padding with invalid pixels if the
-image is smaller), asymmetric colour jitter, optional occluding patch on the right view. No
-horizontal flip: flipping a pair would need the views swapped and mirrored.
+image is smaller), asymmetric colour jitter, then the camera effects that are off by default and
+drawn per view where a real rig's two cameras differ: greyscale (both views: one camera model),
+Gaussian blur, sensor noise, JPEG re-encoding, a small vertical misalignment of the right view
+(imperfect rectification; the left view and its disparity stay as they are), and an occluding patch
+on the right view. No horizontal flip: flipping a pair would need the views swapped and mirrored.
+An effect that is off draws no random numbers, so turning one on changes no other's draws.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
 import cv2
 import numpy as np
+
+from ninet.errors import ConfigError
 
 #: per-pixel maps and how they are resampled when scaling
 _MAPS = ("disparity", "valid", "normals", "normal_valid", "normal_weight", "occlusion")
@@ -25,6 +32,11 @@ class Augment:
     brightness, contrast, saturation: jitter ranges ± around 1.
     gamma: (min, max) gamma.
     asymmetric: probability that the right view gets its own jitter instead of the left's.
+    greyscale: probability that both views become grey (replicated to 3 channels).
+    blur: probability, per view, of a Gaussian blur with sigma in ``blur_sigma`` px.
+    noise: largest std of the Gaussian sensor noise, grey levels; each view draws its std in [0, noise].
+    jpeg: probability, per view, of a JPEG round trip at a quality in ``jpeg_quality``.
+    vertical_shift: largest vertical offset of the right view, px (uniform in ±, sub-pixel, bilinear).
     eraser: probability of pasting a mean-colour patch into the right view (simulated occlusion).
     """
 
@@ -35,7 +47,65 @@ class Augment:
     saturation: float = 0.3
     gamma: tuple[float, float] = (0.8, 1.2)
     asymmetric: float = 0.2
+    greyscale: float = 0.0
+    blur: float = 0.0
+    blur_sigma: tuple[float, float] = (0.3, 1.0)
+    noise: float = 0.0
+    jpeg: float = 0.0
+    jpeg_quality: tuple[int, int] = (40, 95)
+    vertical_shift: float = 0.0
     eraser: float = 0.0
+
+    @classmethod
+    def with_overrides(cls, crop: tuple[int, int] | None, overrides: dict[str, Any] | None = None) -> Augment:
+        """An :class:`Augment` with ``crop`` and the fields ``overrides`` names (``ninet train --augment KEY=VALUE``).
+
+        A range field takes ``"min,max"`` (text) or a pair.
+
+        Raises:
+            ConfigError: an unknown field, or a value of the wrong kind or out of range.
+        """
+        fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "crop"}
+        values: dict[str, Any] = {}
+        for key, value in (overrides or {}).items():
+            if key not in fields:
+                raise ConfigError(f"--augment {key}: unknown augmentation; known: {', '.join(fields)}")
+            default = getattr(cls, key)
+            try:
+                if isinstance(default, tuple) or key == "scale":
+                    parts = value.split(",") if isinstance(value, str) else list(value)
+                    pair = tuple(float(v) for v in parts)
+                    if len(pair) != 2 or not pair[0] <= pair[1]:
+                        raise ValueError
+                    values[key] = tuple(int(v) for v in pair) if key == "jpeg_quality" else pair
+                else:
+                    if isinstance(value, bool):
+                        raise ValueError
+                    values[key] = float(value)
+            except (TypeError, ValueError):
+                kind = "min,max" if isinstance(default, tuple) or key == "scale" else "a number"
+                raise ConfigError(f"--augment {key}={value}: expected {kind}") from None
+        augment = cls(crop=crop, **values)
+        problem = augment.problem()
+        if problem is not None:
+            raise ConfigError(problem)
+        return augment
+
+    def problem(self) -> str | None:
+        """The first out-of-range field as one line, or None."""
+        for key in ("asymmetric", "greyscale", "blur", "jpeg", "eraser"):
+            if not 0.0 <= getattr(self, key) <= 1.0:
+                return f"--augment {key}={getattr(self, key)}: a probability, 0 … 1"
+        for key in ("brightness", "contrast", "saturation", "noise", "vertical_shift"):
+            if not 0.0 <= getattr(self, key) < 1e3:
+                return f"--augment {key}={getattr(self, key)}: must be ≥ 0"
+        if self.scale is not None and not 0 < self.scale[0] <= self.scale[1]:
+            return f"--augment scale={self.scale}: expected 0 < min ≤ max"
+        if not (0 < self.gamma[0] <= self.gamma[1] and 0 <= self.blur_sigma[0] <= self.blur_sigma[1]):
+            return "--augment gamma / blur_sigma: expected 0 < min ≤ max"
+        if not 1 <= self.jpeg_quality[0] <= self.jpeg_quality[1] <= 100:
+            return f"--augment jpeg_quality={self.jpeg_quality}: expected 1 ≤ min ≤ max ≤ 100"
+        return None
 
     def __call__(self, arrays: dict[str, Any], rng: np.random.Generator) -> dict[str, Any]:
         out = dict(arrays)
@@ -46,9 +116,26 @@ class Augment:
         left_params = self._jitter_params(rng)
         right_params = self._jitter_params(rng) if rng.random() < self.asymmetric else left_params
         out["left"], out["right"] = jitter(out["left"], left_params), jitter(out["right"], right_params)
+        out["left"], out["right"] = self._camera_effects(out["left"], out["right"], rng)
         if self.eraser > 0 and rng.random() < self.eraser:
             out["right"] = erase_patch(out["right"], rng)
         return out
+
+    def _camera_effects(self, left: np.ndarray, right: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Greyscale, blur, noise, JPEG and the right view's vertical offset, each only where switched on."""
+        if self.greyscale > 0 and rng.random() < self.greyscale:
+            left, right = greyscale(left), greyscale(right)
+        views = [left, right]
+        for i in range(2):
+            if self.blur > 0 and rng.random() < self.blur:
+                views[i] = gaussian_blur(views[i], float(rng.uniform(*self.blur_sigma)))
+            if self.noise > 0:
+                views[i] = add_noise(views[i], float(rng.uniform(0.0, self.noise)), rng)
+            if self.jpeg > 0 and rng.random() < self.jpeg:
+                views[i] = jpeg_round_trip(views[i], int(rng.integers(self.jpeg_quality[0], self.jpeg_quality[1] + 1)))
+        if self.vertical_shift > 0:
+            views[1] = shift_vertically(views[1], float(rng.uniform(-self.vertical_shift, self.vertical_shift)))
+        return views[0], views[1]
 
     def _jitter_params(self, rng: np.random.Generator) -> tuple[float, float, float, float]:
         return (
@@ -129,3 +216,44 @@ def erase_patch(image: np.ndarray, rng: np.random.Generator, max_frac: float = 0
     out = image.copy()
     out[y : y + ph, x : x + pw] = image.reshape(-1, 3).mean(0).astype(np.uint8)
     return out
+
+
+def greyscale(image: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 RGB → the same shape, every channel the BT.601 luma."""
+    grey = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    return np.repeat(grey[..., None], 3, axis=2)
+
+
+def gaussian_blur(image: np.ndarray, sigma: float) -> np.ndarray:
+    """(H, W, 3) uint8 blurred by a Gaussian of ``sigma`` px (kernel ±3σ); sigma 0 returns it unchanged."""
+    if sigma <= 0:
+        return image
+    return cv2.GaussianBlur(image, (0, 0), sigmaX=sigma, sigmaY=sigma, borderType=cv2.BORDER_REFLECT_101)
+
+
+def add_noise(image: np.ndarray, std: float, rng: np.random.Generator) -> np.ndarray:
+    """(H, W, 3) uint8 plus Gaussian noise of ``std`` grey levels, rounded and clipped to 0 … 255."""
+    if std <= 0:
+        return image
+    noisy = image.astype(np.float32) + rng.normal(0.0, std, image.shape).astype(np.float32)
+    return np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+
+
+def jpeg_round_trip(image: np.ndarray, quality: int) -> np.ndarray:
+    """(H, W, 3) uint8 RGB encoded as JPEG at ``quality`` (1 … 100) and decoded again."""
+    ok, data = cv2.imencode(".jpg", np.ascontiguousarray(image[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:  # pragma: no cover - OpenCV encodes any uint8 image
+        raise RuntimeError("OpenCV could not JPEG-encode an image")
+    return np.ascontiguousarray(cv2.imdecode(data, cv2.IMREAD_COLOR)[..., ::-1])
+
+
+def shift_vertically(image: np.ndarray, dy: float) -> np.ndarray:
+    """(H, W, 3) uint8 whose row y shows the input's row y − ``dy`` (bilinear, edge rows replicated).
+
+    A positive ``dy`` moves the content down: what a right camera mounted ``dy`` px higher would see.
+    """
+    if dy == 0:
+        return image
+    h, w = image.shape[:2]
+    matrix = np.float32([[1, 0, 0], [0, 1, dy]])
+    return cv2.warpAffine(image, matrix, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)

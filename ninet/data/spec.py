@@ -11,7 +11,9 @@
 Options: a split (``train``, ``val``, ``test``, ``training``, ``all``), then per kind: Scene Flow
 ``clean``/``final``; KITTI ``occ``/``noc`` and ``normals=DIR`` (pseudo-normal cache); Middlebury
 ``F``/``H``/``Q`` and ``perfect``/``imperfect``; folder ``left=GLOB``, ``right=GLOB``, ``disp=GLOB``;
-synth ``HxW``, ``textures=DIR``, ``seed=N``, ``val`` (the held-out seed range).
+synth ``HxW``, ``textures=DIR``, ``seed=N``, ``val`` (the held-out seed range) and any generator
+setting of :class:`~ninet.data.synth.config.SynthConfig` (``objects=10:30``, ``photo_fraction=0.9``; ranges
+``min:max``).
 
 Whole-folder kinds (:data:`WHOLE_FOLDER_KINDS`: ``middlebury``, ``drivingstereo``, ``eth3d``,
 ``karlsruhe``, ``kitti_raw``) read every pair of the folder named, whatever split the caller asks for
@@ -30,7 +32,7 @@ from typing import Any
 from torch.utils.data import ConcatDataset, Dataset
 
 from ninet.data.base import Transform
-from ninet.errors import DataError
+from ninet.errors import ConfigError, DataError
 
 KINDS = (
     "sceneflow", "kitti2012", "kitti2015", "kitti", "middlebury", "folder",
@@ -137,7 +139,14 @@ def open_spec(spec: DatasetSpec, split: str = "train", transform: Transform | No
         _check_options(spec, (), ("left", "right", "disp"))
         return folder.folder(spec.paths[0], spec.options.get("left"), spec.options.get("right"), spec.options.get("disp"), transform, seed)
     # synth
-    _check_options(spec, ("val", "validation"), ("textures", "seed"))
+    from ninet.data.synth.config import SynthConfig
+
+    generator_keys = tuple(k for k in spec.options if k not in ("textures", "seed"))
+    try:
+        generator = SynthConfig.parse_overrides({k: spec.options[k] for k in generator_keys})
+    except ConfigError as exc:
+        raise DataError(f"dataset spec '{spec.text}': {exc}") from None
+    _check_options(spec, ("val", "validation"), ("textures", "seed", *generator_keys))
     count = synth_dataset.DEFAULT_COUNT
     if spec.paths:
         if not spec.paths[0].isdigit() or int(spec.paths[0]) <= 0:
@@ -145,15 +154,19 @@ def open_spec(spec: DatasetSpec, split: str = "train", transform: Transform | No
         count = int(spec.paths[0])
     size = next((f for f in spec.flags if re.fullmatch(r"\d+x\d+", f)), "320x640")
     height, width = (int(v) for v in size.split("x"))
-    return synth_dataset.SyntheticDataset(
-        count,
-        height,
-        width,
-        seed=int(spec.options.get("seed", seed)),
-        textures=spec.options.get("textures"),
-        transform=transform,
-        validation=split in ("val", "validation", "test") or "val" in spec.flags or "validation" in spec.flags,
-    )
+    try:
+        return synth_dataset.SyntheticDataset(
+            count,
+            height,
+            width,
+            seed=int(spec.options.get("seed", seed)),
+            textures=spec.options.get("textures"),
+            transform=transform,
+            validation=split in ("val", "validation", "test") or "val" in spec.flags or "validation" in spec.flags,
+            generator=generator,
+        )
+    except ConfigError as exc:  # a generator setting out of its range
+        raise DataError(f"dataset spec '{spec.text}': {exc}") from None
 
 
 class StereoConcat(ConcatDataset):

@@ -56,3 +56,35 @@ def histogram_median(hist: np.ndarray) -> float | None:
     cum = np.cumsum(hist)
     centre = lambda rank: (int(np.searchsorted(cum, rank, side="right")) + 0.5) * ANGLE_BIN_DEG  # noqa: E731
     return 0.5 * (centre((n - 1) // 2) + centre(n // 2))
+
+
+def normal_spread(normals: torch.Tensor, valid: torch.Tensor | None = None) -> float | None:
+    """How much the normals of one image vary: the median angle to their mean direction, degrees.
+
+    A map of one constant normal (the collapse issue 16 describes) gives 0; a Middlebury scene's
+    ground truth gives several degrees. Measured on true-derivative (gain 1) normals, as
+    :class:`~ninet.io.prediction.Prediction` and the datasets hold them.
+
+    Args:
+        normals: (3, H, W) normals (normalised here).
+        valid: (H, W) or (1, H, W) bool, the pixels to measure; None: all.
+
+    Returns:
+        Degrees in [0, 180], None where no pixel is valid.
+
+    Example:
+        >>> n = torch.tensor([[0.0, 0.0], [0.0, 0.0], [1.0, 1.0]]).view(3, 1, 2)
+        >>> normal_spread(n)
+        0.0
+    """
+    if normals.dim() != 3 or normals.shape[0] != 3:
+        raise ShapeError(f"normals: expected a (3, H, W) map, got {tuple(normals.shape)}")
+    n = normals.double().reshape(3, -1)
+    if valid is not None:
+        n = n[:, valid.reshape(-1).to(torch.bool)]
+    if n.shape[1] == 0:
+        return None
+    n = n / torch.linalg.vector_norm(n, dim=0, keepdim=True).clamp_min(1e-12)
+    mean = n.mean(1, keepdim=True)
+    mean = mean / torch.linalg.vector_norm(mean).clamp_min(1e-12)
+    return float(torch.rad2deg(torch.acos((n * mean).sum(0).clamp(-1.0, 1.0))).median())

@@ -26,6 +26,8 @@ class ImageRow:
         occlusion: where the occlusion mask came from (:attr:`ninet.data.sample.StereoSample.occlusion_source`);
             ``border`` the border source (:mod:`ninet.eval.run`).
         density: raw SGBM density (share of pixels with an SGBM estimate), None for the network.
+        confidence: this image's :func:`ninet.eval.confidence.summary`, None without a confidence map.
+        normal_spread: ``{"pred": degrees, "gt": degrees or None}`` (:func:`ninet.eval.angles.normal_spread`).
     """
 
     name: str
@@ -39,6 +41,8 @@ class ImageRow:
     occlusion: str
     border: str
     density: float | None = None
+    confidence: dict[str, Any] | None = None
+    normal_spread: dict[str, float | None] | None = None
 
     @property
     def size(self) -> tuple[int, int]:
@@ -49,6 +53,7 @@ class ImageRow:
             "name": self.name, "dataset": self.dataset, "split": self.split, "left": self.left,
             "height": self.height, "width": self.width, "seconds": self.seconds, "occlusion": self.occlusion,
             "border": self.border, "sgbm_density": self.density, **self.metrics.get("all", {}), "regions": self.metrics,
+            "confidence": self.confidence, "normal_spread": self.normal_spread,
         }  # fmt: skip
 
 
@@ -65,6 +70,8 @@ class EvalReport:
         normal_source: ``"network"``, ``"disparity"`` (normals of the predicted disparity) or None
             (no normal ground truth).
         density: raw SGBM density over every evaluated image (pixel-weighted), None for the network.
+        confidence: :func:`ninet.eval.confidence.summary` over every image with a confidence map, else None.
+        normal_spread: ``{"pred": …, "gt": …}`` mean over the images of their normal spreads, degrees.
         breakdown: ``{method: breakdown}`` of ``ninet eval --breakdown``
             (:meth:`ninet.eval.breakdown.BreakdownRun.to_json`), None without; in the JSON when set.
     """
@@ -83,6 +90,8 @@ class EvalReport:
     density: float | None = None
     skipped: list[str] = field(default_factory=list)
     seconds: float = 0.0
+    confidence: dict[str, Any] | None = None
+    normal_spread: dict[str, float | None] | None = None
     breakdown: dict[str, Any] | None = None
 
     @property
@@ -117,6 +126,8 @@ class EvalReport:
             "border_px": self.border_px,
             "normal_source": self.normal_source,
             "sgbm_density": self.density,
+            "confidence": self.confidence,
+            "normal_spread": self.normal_spread,
             "max_disp": self.max_disp,
             "precision": self.precision,
             "device": self.device,

@@ -35,7 +35,12 @@ Decisions, stated once:
 - **Normals**: where the sample has normal ground truth, the angular error of the network's
   normals, or of the normals of the predicted disparity (:func:`ninet.data.normals.normals_from_disparity`,
   the operator the ground truth of real datasets comes from) for SGBM and models without a normal
-  branch; ``EvalReport.normal_source`` says which.
+  branch; ``EvalReport.normal_source`` says which. Every image also gets the **spread** of those
+  normals (:func:`ninet.eval.angles.normal_spread`, the median angle to their mean direction, on the
+  evaluated pixels) and of the ground truth's where there is one: a constant normal map spreads 0°.
+- **Confidence**: where the method returns one (the network's confidence head; SGBM's 1 where it matched,
+  0 where a hole was filled), whether it ranks the errors (:mod:`ninet.eval.confidence`: bad-2 above and
+  below 0.5, sparsification AUC against the oracle's).
 """
 
 from __future__ import annotations
@@ -50,6 +55,8 @@ import torch
 from ninet.data.spec import DEFAULT_SPLIT, NATURAL_SPLITS  # the split each dataset kind is evaluated on
 from ninet.errors import ConfigError, DataError
 from ninet.eval.accumulate import RegionAccumulator
+from ninet.eval.angles import normal_spread
+from ninet.eval.confidence import ConfidenceAccumulator
 from ninet.eval.regions import BORDER_PX, disparity_discontinuities, region_masks
 from ninet.eval.report import EvalReport, ImageRow
 from ninet.eval.sums import finalize, image_sums
@@ -79,7 +86,8 @@ def _open(spec: str, split: str | None) -> tuple[Any, dict[str, str]]:
 
 
 def _predict(predictor, sample, method: str, max_disp: int | None):
-    """``(disparity (1, H, W), normals (3, H, W) or None, raw density or None, seconds)`` of one sample."""
+    """``(disparity (1, H, W), normals (3, H, W) or None, confidence (1, H, W) or None, raw density or None,
+    seconds)`` of one sample."""
     left, right = (image.permute(1, 2, 0).numpy() for image in (sample.left, sample.right))
     scene_range = {} if method != "sgbm" or max_disp is not None else {"max_disp": sample.meta.get("ndisp")}
     try:
@@ -88,8 +96,15 @@ def _predict(predictor, sample, method: str, max_disp: int | None):
         raise DataError(f"{sample.meta.get('left')}: {exc}") from None
     disparity = torch.from_numpy(prediction.disparity)[None]
     normals = torch.from_numpy(prediction.normals).permute(2, 0, 1) if prediction.normals is not None else None
+    confidence = torch.from_numpy(prediction.confidence)[None] if prediction.confidence is not None else None
     density = float((prediction.confidence > 0).mean()) if method == "sgbm" else None
-    return disparity, normals, density, prediction.seconds
+    return disparity, normals, confidence, density, prediction.seconds
+
+
+def _mean_spread(spreads: list[dict[str, float | None]]) -> dict[str, float | None]:
+    """``{"pred": …, "gt": …}``: the mean over images of each image's normal spread, None where none has one."""
+    mean = lambda values: sum(values) / len(values) if values else None  # noqa: E731
+    return {key: mean([s[key] for s in spreads if s[key] is not None]) for key in ("pred", "gt")}
 
 
 def evaluate(
@@ -163,6 +178,8 @@ def evaluate(
     skipped: list[str] = []
     normal_sources: set[str] = set()
     density_pixels = density_total = 0.0
+    confidence_acc = ConfidenceAccumulator()
+    spreads: list[dict[str, float | None]] = []
     if progress is not None:
         progress(0, total)
     for index in range(total):
@@ -184,7 +201,7 @@ def evaluate(
             if progress is not None:
                 progress(index + 1, total)
             continue
-        pred, pred_normals, density, seconds = _predict(predictor, sample, method, max_disp)
+        pred, pred_normals, confidence, density, seconds = _predict(predictor, sample, method, max_disp)
         if pred.shape != sample.disparity.shape:
             raise DataError(
                 f"{name}: the {method} returned a {pred.shape[-1]}×{pred.shape[-2]} disparity for a"
@@ -197,17 +214,23 @@ def evaluate(
             border, border_source = disparity_discontinuities(sample.disparity, sample.valid, border_px), "gt-jumps"
         regions = region_masks(evaluated, occlusion, border, sample.masks.get("obj_map"))
         normal_args: dict[str, Any] = {}
-        if bool(sample.normal_valid.any()):
-            normal_valid = sample.normal_valid
-            if pred_normals is None:
-                from ninet.data.normals import normals_from_disparity
+        normal_source, own_valid = "network", None
+        if pred_normals is None:  # SGBM, or a model without a normal branch: the normals of its disparity
+            from ninet.data.normals import normals_from_disparity
 
-                pred_normals, own_valid = normals_from_disparity(pred[None])
-                pred_normals, normal_valid = pred_normals[0], normal_valid & own_valid[0]
-                normal_sources.add("disparity")
-            else:
-                normal_sources.add("network")
+            pred_normals, own_valid = normals_from_disparity(pred[None])
+            pred_normals, own_valid, normal_source = pred_normals[0], own_valid[0], "disparity"
+        has_normal_gt = bool(sample.normal_valid.any())
+        if has_normal_gt:
+            normal_sources.add(normal_source)
+            normal_valid = sample.normal_valid if own_valid is None else sample.normal_valid & own_valid
             normal_args = {"pred_normals": pred_normals, "gt_normals": sample.normals, "normal_valid": normal_valid}
+        spread = {
+            "pred": normal_spread(pred_normals, evaluated if own_valid is None else evaluated & own_valid),
+            "gt": normal_spread(sample.normals, sample.normal_valid & evaluated) if has_normal_gt else None,
+        }
+        spreads.append(spread)
+        image_confidence = confidence_acc.add(confidence, pred, sample.disparity, evaluated) if confidence is not None else None
         sums = image_sums(pred, sample.disparity, regions, **normal_args)
         if observe is not None:
             observe(sample, pred, evaluated)
@@ -230,6 +253,8 @@ def evaluate(
                 occlusion=sample.occlusion_source,
                 border=border_source,
                 density=density,
+                confidence=image_confidence,
+                normal_spread=spread,
             )
         )
         if progress is not None:
@@ -252,6 +277,8 @@ def evaluate(
         device=str(predictor.device),
         normal_source=" + ".join(sorted(normal_sources)) or None,
         density=density_pixels / density_total if density_total else None,
+        confidence=confidence_acc.compute(),
+        normal_spread=_mean_spread(spreads),
         skipped=skipped,
         seconds=time.perf_counter() - started,
     )

@@ -69,6 +69,17 @@ def correlation_1d(left: torch.Tensor, right: torch.Tensor, levels: int, export:
     return torch.einsum("bchw,bchdw->bdhw", left, _windows(right, levels)) / left.shape[1]
 
 
+def domain_normalise(features: torch.Tensor, eps: float = 1e-5) -> torch.Tensor:
+    """DSMNet's domain normalisation of (B, C, H, W) features, scaled so that Eq. 1's mean is a cosine.
+
+    Instance norm (each channel of each image to zero mean, unit variance over H×W), then each pixel's
+    C-vector to length √C: ``correlation_1d`` of two such maps (a mean over C) is the cosine similarity
+    of the instance-normalised features, in [−1, 1] whatever the images' contrast or colour.
+    """
+    x = nn.functional.instance_norm(features.float(), eps=eps)
+    return (nn.functional.normalize(x, dim=1, eps=eps) * features.shape[1] ** 0.5).to(features.dtype)
+
+
 class Correlation(nn.Module):
     """``correlation_1d`` over ``levels`` disparities, as a module.
 

@@ -9,7 +9,7 @@ from ninet.config import NINetConfig
 from ninet.models.aggregation import AggregationUNet, DisparityHead
 from ninet.models.blocks import ResBlock, concat, downsample_image, scale_pixels, scaled, upsample2
 from ninet.models.confidence import ConfidenceHead
-from ninet.models.correlation import Correlation
+from ninet.models.correlation import Correlation, domain_normalise
 from ninet.models.dynamic_filter import DynamicLocalFilter
 from ninet.models.encoder import FeatureEncoder
 from ninet.models.normal_net import NormalSubNet
@@ -37,6 +37,7 @@ class CostVolume(nn.Module):
         c1, c2, c3 = self.encoder.channels
         levels = config.max_disp // 8
         self.correlation = Correlation(levels)
+        self.domain_norm = config.correlation_norm == "domain"
         self.redirect = ResBlock(c3, scaled(32, width))
         self.squeezed = SqueezedVolume(c3, levels, width) if config.squeezed_volume else None
         self.out_channels = levels + scaled(32, width) + (levels if self.squeezed is not None else 0)
@@ -45,7 +46,10 @@ class CostVolume(nn.Module):
     def forward(self, left: torch.Tensor, right: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Normalised padded images (B, 3, H, W) → volume (B, ·, H/8, W/8) and left skips at 1/4 and 1/2."""
         fl, fr = self.encoder(left), self.encoder(right)
-        parts = [self.correlation(fl.conv3, fr.conv3), self.redirect(fl.conv3)]  # Eq. 1
+        fl3, fr3 = fl.conv3, fr.conv3
+        if self.domain_norm:
+            fl3, fr3 = domain_normalise(fl3), domain_normalise(fr3)
+        parts = [self.correlation(fl3, fr3), self.redirect(fl.conv3)]  # Eq. 1
         if self.squeezed is not None:
             parts.append(self.squeezed(fl.conv3, fr.conv3))
         return torch.cat(parts, 1), fl.conv2, fl.conv1

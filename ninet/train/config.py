@@ -91,17 +91,22 @@ class TrainConfig:
     max_bad_steps: int = 10
     #: LossWeights overrides (e.g. {"normal": 10.0})
     loss: dict[str, float] = field(default_factory=dict)
+    #: :class:`ninet.data.augment.Augment` overrides (``--augment KEY=VALUE``, e.g. {"jpeg": 0.3})
+    augment: dict[str, Any] = field(default_factory=dict)
     preset: str | None = None
     out: str = "runs"
     name: str | None = None
     #: set by fine-tuning stages: initial weights
     init_checkpoint: str | None = None
+    #: model parts re-initialised after ``init_checkpoint`` loads (``--reinit confidence``; :mod:`ninet.train.reinit`)
+    reinit: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.model, NINetConfig):
             raise ConfigError(f"TrainConfig.model must be a NINetConfig, got {type(self.model).__name__}")
         self.crop = tuple(self.crop)
         self.val = (self.val,) if isinstance(self.val, str) else tuple(self.val or ())
+        self.reinit = (self.reinit,) if isinstance(self.reinit, str) else tuple(self.reinit or ())
         self.milestones, self.lr_factors, self.betas = tuple(self.milestones), tuple(self.lr_factors), tuple(self.betas)
         problem = self.problem()
         if problem is not None:
@@ -128,6 +133,13 @@ class TrainConfig:
             return f"--mix takes a dataset spec, got {self.mix!r}"
         if self.mix is not None and not (isinstance(self.mix_fraction, (int, float)) and 0 < self.mix_fraction < 1):
             return f"--mix {self.mix}: the fraction must lie strictly between 0 and 1, got {self.mix_fraction}"
+        if self.augment:
+            from ninet.data.augment import Augment
+
+            try:
+                Augment.with_overrides(self.crop, self.augment)
+            except ConfigError as exc:
+                return str(exc)
         if self.select not in SELECT_METRICS:
             return f"--select must be one of {', '.join(SELECT_METRICS)}, got '{self.select}'"
         if not _positive(self.lr):

@@ -10,7 +10,8 @@ from ninet.train.config import TrainConfig
 
 
 def open_train_set(config: TrainConfig) -> Dataset:
-    """``config.data`` with random crops of ``config.crop``, and ``config.mix`` mixed in at ``config.mix_fraction``.
+    """``config.data`` with random crops of ``config.crop`` and the ``config.augment`` overrides, and
+    ``config.mix`` (augmented alike) mixed in at ``config.mix_fraction``.
 
     Raises:
         DataError: no pairs with ground truth, or images smaller than the crop.
@@ -18,7 +19,8 @@ def open_train_set(config: TrainConfig) -> Dataset:
     from ninet.data.spec import open_dataset
 
     c = config
-    dataset = open_dataset(c.data, split="train", transform=Augment(crop=c.crop), seed=c.seed)
+    augment = Augment.with_overrides(c.crop, c.augment)
+    dataset = open_dataset(c.data, split="train", transform=augment, seed=c.seed)
     if len(dataset) == 0:
         raise DataError(f"{c.data}: no training pairs with ground truth")
     raw = dataset.datasets[0] if hasattr(dataset, "datasets") else dataset
@@ -29,7 +31,7 @@ def open_train_set(config: TrainConfig) -> Dataset:
     if c.mix is not None:
         from ninet.data.mix import MixedDataset
 
-        extra = open_dataset(c.mix, split="train", transform=Augment(crop=c.crop), seed=c.seed)
+        extra = open_dataset(c.mix, split="train", transform=augment, seed=c.seed)
         if len(extra) == 0:
             raise DataError(f"--mix {c.mix}: no training pairs with ground truth")
         dataset = MixedDataset(dataset, extra, c.mix_fraction, f"{c.data} + {c.mix}@{c.mix_fraction:g}")

@@ -42,6 +42,9 @@ class LossWeights:
         confidence_balanced: weigh the "right" and "wrong" pixels of the confidence term half each
             (:func:`confidence_loss`); False: HITNet's plain mean, under which a model whose errors are
             mostly above C2 (any model early in training) drives every confidence to 0.
+        confidence_log: the confidence term's cross-entropy form, −log c / −log(1 − c) [R, default];
+            False: HITNet's linear 1 − c / c (the paper), whose gradient through the sigmoid vanishes
+            once c saturates, so a head pushed to c ≈ 0 never comes back (:func:`confidence_loss`).
         max_disp: ground truth outside (0, max_disp) full-resolution pixels is ignored.
         smooth_l1_beta: β of the SmoothL1 (Huber) terms: quadratic below β, linear above.
         photometric: λ_ph, weight of the photometric reconstruction term on the full-resolution
@@ -57,6 +60,7 @@ class LossWeights:
     c1: float = 0.5
     c2: float = 1.5
     confidence_balanced: bool = True
+    confidence_log: bool = True
     max_disp: float = 192.0
     smooth_l1_beta: float = 1.0
     photometric: float = 0.0
@@ -171,10 +175,18 @@ def confidence_loss(
     c1: float = 0.5,
     c2: float = 1.5,
     balanced: bool = False,
+    log: bool = False,
 ) -> torch.Tensor:
     """L_c^s, the HITNet confidence loss (§10), mean over valid pixels.
 
         L_c = mean_valid( max(1 − c, 0)·[|Δ| < C1] + max(c, 0)·[|Δ| > C2] ),  Δ = d − d_gt
+
+    or, ``log``, its cross-entropy form mean_valid( −log c·[|Δ| < C1] − log(1 − c)·[|Δ| > C2] ). With
+    c = sigmoid(z) the linear form's gradient on z is ∓c(1 − c): it vanishes as c saturates, and a
+    head once at c ≈ 0 (z ≈ −48 in the bundled v5 model: c ≈ 1e-21) stays there for good. The log
+    form's is −(1 − c) for a right pixel and c for a wrong one: a right pixel at c ≈ 0 pulls with
+    full strength. Both are minimal at the same ranking of right above wrong; c is clamped to
+    [1e-30, 1 − 1e-7] inside the logarithms only (where fp32 would give ±inf).
 
     or, ``balanced``, each class half: ½ mean_{|Δ| < C1} max(1 − c, 0) + ½ mean_{|Δ| > C2} max(c, 0),
     the classes counted over the whole batch. Per image instead, an image without a right pixel
@@ -212,8 +224,12 @@ def confidence_loss(
     right = (delta < c1) & valid
     wrong = (delta > c2) & valid
     zero = torch.zeros((), dtype=dtype, device=c.device)
-    low = torch.where(right, (1.0 - c).clamp_min(0.0), zero)  # NaN-safe masking
-    high = torch.where(wrong, c.clamp_min(0.0), zero)
+    if log:
+        low = torch.where(right, -torch.log(c.clamp(1e-30, 1.0)), zero)
+        high = torch.where(wrong, -torch.log1p(-c.clamp(0.0, 1.0 - 1e-7)), zero)
+    else:
+        low = torch.where(right, (1.0 - c).clamp_min(0.0), zero)  # NaN-safe masking
+        high = torch.where(wrong, c.clamp_min(0.0), zero)
     if balanced:
         return 0.5 * (_masked_mean(low, right.to(dtype)) + _masked_mean(high, wrong.to(dtype)))
     return _masked_mean(low + high, valid.to(dtype))
@@ -271,7 +287,8 @@ def _pyramid_loss(output: StereoOutput, batch: Any, weights: LossWeights, parts:
             rated = d if output.rated_disparities is None else output.rated_disparities[s]
             rated = _fit(rated, t["disparity"], f"rated_disparities[{s}]")
             per_scale[f"confidence/s{s}"] = confidence_loss(
-                c, rated, t["disparity"], t["valid"], weights.c1, weights.c2, weights.confidence_balanced
+                c, rated, t["disparity"], t["valid"], weights.c1, weights.c2, weights.confidence_balanced,
+                weights.confidence_log,
             )
         for p in parts:
             weighted[p] = weighted[p] + lam_s * lam[p] * per_scale[f"{p}/s{s}"]

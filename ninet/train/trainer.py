@@ -131,6 +131,10 @@ class Trainer:
         model = create_model(c.model)
         if c.init_checkpoint:
             load_weights(model, c.init_checkpoint)
+        if c.reinit:
+            from ninet.train.reinit import reinitialise
+
+            reinitialise(model, c.reinit)  # a resumed run then loads its own weights over these
         self.model = model.to(self.device, memory_format=self.memory_format)
         self.train_set = open_train_set(c)
         self.val_sets = open_val_sets(c)

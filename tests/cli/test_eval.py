@@ -36,6 +36,9 @@ def test_cli_table_and_csv(monkeypatch, capsys, fixtures, tmp_path):
         "normal median",
         "raw SGBM density",
         "occlusion: dataset",
+        "confidence > 0.5 on",  # SGBM's matched pixels against its filled holes
+        "sparsification AUC",
+        "normal spread (median angle to the mean normal): predicted",
     ):
         assert text in out, text
     assert "fg" not in out.split("metric")[1].split("\n")[0]  # no KITTI regions for Middlebury

@@ -231,6 +231,8 @@ def test_init_without_variant_trains_the_checkpoints_own_architecture(tmp_path, 
         (["--loss", "photometrik=1"], ["--loss photometrik: not a loss weight", "photometric"]),
         (["--loss", "smoothness=-1"], ["--loss smoothness=-1: needs a number ≥ 0"]),
         (["--loss", "smoothness"], ["--loss 'smoothness'", "KEY=VALUE"]),
+        (["--augment", "blurr=0.3"], ["--augment blurr: unknown augmentation", "vertical_shift"]),
+        (["--augment", "jpeg=1.5"], ["--augment jpeg=1.5: a probability"]),
     ],
 )
 def test_bad_validation_and_model_options_are_one_line(tmp_path, capsys, args, fragments):
@@ -242,11 +244,12 @@ def test_bad_validation_and_model_options_are_one_line(tmp_path, capsys, args, f
 def test_set_changes_the_model_the_run_trains_and_records(tmp_path, capsys):
     out = tmp_path / "runs"
     args = ["train", *TINY, "--steps", "1", "--set", "propagation_clamp=false", "--set", "affinity_gamma=0.25",
-            "--loss", "photometric=0.5", "--loss", "smoothness=0.1",
+            "--loss", "photometric=0.5", "--loss", "smoothness=0.1", "--augment", "jpeg=0.5", "--augment", "blur_sigma=0.5,1.5",
             "--val", "synth:2@64x128@val", "--val", "synth:2@64x128@seed=3", "--out", str(out), "--name", "r"]  # fmt: skip
     assert main(args) == 0, capsys.readouterr().err
     saved = json.loads((out / "r" / "config.json").read_text())["train"]
     assert saved["loss"] == {"photometric": 0.5, "smoothness": 0.1}
+    assert saved["augment"] == {"jpeg": 0.5, "blur_sigma": "0.5,1.5"}  # as typed; Augment.with_overrides reads it
     logged = [json.loads(line) for line in (out / "r" / "metrics.jsonl").read_text().splitlines()]
     assert "photometric" in logged[0] and "smoothness" in logged[0], logged[0]
     assert saved["model"]["propagation_clamp"] is False and saved["model"]["affinity_gamma"] == 0.25

@@ -33,6 +33,19 @@ def test_open_synth_and_unknown_options():
         open_dataset("synth:zero")
 
 
+def test_synth_generator_settings_from_the_spec():
+    data = open_dataset("synth:2@64x128@objects=20:30@photo_fraction=0.9@max_slope=0.3")
+    c = data.config
+    assert (c.objects, c.photo_fraction, c.max_slope, c.height) == ((20, 30), 0.9, 0.3, 64)
+    assert c.object_size == open_dataset("synth:2@64x128").config.object_size  # untouched settings keep their size scaling
+    scene = data.load_arrays(0)
+    assert scene["left"].shape == (64, 128, 3)
+    for text, words in (("synth:2@objects=20", "expected min:max"), ("synth:2@objects=a:b", "expected min:max"),
+                        ("synth:2@photo_fraction=lots", "expected a number"), ("synth:2@max_slope=0.9", "max_slope")):  # fmt: skip
+        with pytest.raises(DataError, match=words):
+            open_dataset(text)
+
+
 def test_combined_datasets(fixtures):
     data = open_dataset(f"kitti2015:{fixtures / 'kitti2015'}@training,synth:4@64x96")
     assert isinstance(data, StereoConcat) and len(data) == 3 + 4

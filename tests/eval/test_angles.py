@@ -1,9 +1,12 @@
 """Normal errors: angles, their mean and their histogram median, over images (:mod:`ninet.eval.angles`)."""
 
+import math
+
 import numpy as np
 import pytest
 import torch
 
+from ninet.errors import ShapeError
 from ninet.eval.accumulate import RegionAccumulator
 from ninet.eval.angles import ANGLE_BIN_DEG, histogram_median, normal_angles
 from ninet.eval.sums import finalize, image_sums
@@ -70,3 +73,17 @@ def test_normals_of_another_kernel_gain_are_compared_as_true_derivatives():
     assert normal_angles(truth, authors, target_gain=32.0).item() == pytest.approx(0.0, abs=1e-5)
     # read as gain 1 it is wrong by atan(16) − atan(0.5) = 59.84°
     assert normal_angles(authors, truth).item() == pytest.approx(np.degrees(np.arctan(16) - np.arctan(0.5)), abs=1e-4)
+
+
+def test_normal_spread_by_hand():
+    from ninet.eval.angles import normal_spread
+
+    # three normals tilted 0°, +10° and -10° about y from the z axis: the mean is z, the median angle 10°
+    t = math.radians(10.0)
+    n = torch.tensor([[0.0, math.sin(t), -math.sin(t)], [0.0, 0.0, 0.0], [1.0, math.cos(t), math.cos(t)]], dtype=torch.float64).view(3, 1, 3)
+    assert normal_spread(n) == pytest.approx(10.0, abs=1e-9)
+    # the valid mask leaves the tilted ones out; no valid pixel gives None
+    assert normal_spread(n, torch.tensor([[True, False, False]])) == pytest.approx(0.0, abs=1e-5)
+    assert normal_spread(n, torch.zeros(1, 3, dtype=torch.bool)) is None
+    with pytest.raises(ShapeError):
+        normal_spread(torch.ones(2, 4, 4))

@@ -61,6 +61,20 @@ def test_sgbm_on_sceneflow_test_frame(sf_sgbm):
     assert r.normal_source == "disparity" and finite(r.totals["all"]["normal_median"])
 
 
+def test_sgbm_confidence_ranks_its_filled_holes_and_normals_spread(sf_sgbm):
+    # SGBM's confidence is 1 where it matched and 0 where a hole was filled: the split at 0.5 is its
+    # density, and the filled holes are the worse pixels (a real frame)
+    c = sf_sgbm.confidence
+    assert c["images"] == 1 and c["high_share"] == pytest.approx(100 * sf_sgbm.density, abs=0.01)
+    assert c["high_bad"] < c["low_bad"] and c["ratio"] < 1
+    assert c["oracle_auc"] < c["auc"] < c["bad"]  # ranks better than nothing, worse than the oracle
+    assert len(c["curve"]) == 20 and c["curve"][-1] == pytest.approx(c["bad"])
+    assert c["bad"] == pytest.approx(sf_sgbm.totals["all"]["bad2"], abs=1e-6)  # one image: the same pixels
+    spread = sf_sgbm.normal_spread
+    assert spread["gt"] > 0.3 and spread["pred"] > 0.3  # a real scene's normals are not one direction (a constant map: 0)
+    assert sf_sgbm.rows[0].normal_spread == spread and sf_sgbm.to_json()["confidence"]["auc"] == c["auc"]
+
+
 def test_report_json_and_csv(sf_sgbm, tmp_path):
     obj = sf_sgbm.to_json()
     text = json.dumps(obj, allow_nan=False)

@@ -126,6 +126,24 @@ def test_confidence_loss_three_regimes_by_hand():
     assert confidence_loss(c, pred, target, valid).item() == pytest.approx(expected)
 
 
+def test_log_confidence_loss_by_hand_and_its_gradient_at_saturation():
+    target = _map([[10.0, 10.0, 10.0, 10.0]])
+    pred = _map([[10.2, 11.0, 7.0, 10.1]])  # right, neither, wrong, right (not valid)
+    c = _map([[0.8, 0.3, 0.6, 0.0]])
+    valid = _map([[True, True, True, False]], torch.bool)
+    expected = (-math.log(0.8) + 0.0 - math.log(1 - 0.6)) / 3
+    assert confidence_loss(c, pred, target, valid, log=True).item() == pytest.approx(expected)
+    # a right pixel at z = −48 (c ≈ 1.4e-21, the bundled v5 heads): the linear form's pull on z is c(1 − c),
+    # nothing; the log form's is 1 − c ≈ 1
+    for log, pull in ((False, 1.4e-21), (True, 1.0)):
+        z = torch.full((1, 1, 1, 1), -48.0, requires_grad=True)
+        confidence_loss(torch.sigmoid(z), _map([[10.0]]).float(), _map([[10.0]]).float(), _map([[True]], torch.bool), log=log).backward()
+        assert -z.grad.item() == pytest.approx(pull, rel=0.05)
+    # c exactly 0 or 1 stays finite
+    ends = confidence_loss(_map([[0.0, 1.0]]), _map([[10.0, 13.0]]), _map([[10.0, 10.0]]), _map([[True, True]], torch.bool), log=True)
+    assert math.isfinite(ends.item()) and ends.item() > 10
+
+
 def test_confidence_loss_thresholds_are_strict():
     target = torch.zeros(1, 1, 1, 2, dtype=torch.float64)
     pred = _map([[0.5, 1.5]])  # exactly C1 and exactly C2: neither regime
@@ -201,7 +219,7 @@ def test_the_confidence_term_rates_the_disparity_the_head_saw():
     out = _output(normals=False)
     # the head saw 10 + 3 at s = 0 (|Δ| = 3 > C2: wrong), the final d_0 is 10.5 (|Δ| = 0.5: neither)
     out.rated_disparities = [torch.full_like(d, 13.0) for d in out.disparities]
-    terms = NINetLoss(LossWeights(confidence_balanced=False))(out, _batch()).terms
+    terms = NINetLoss(LossWeights(confidence_balanced=False, confidence_log=False))(out, _batch()).terms
     # every scale: |Δ| = 3, wrong, loss c_s: 0.9, 0.9, 0.3, 0.25 (the final disparities would give 0, 0.9, 0, 0.75)
     for s, expected in enumerate(_CONF):
         assert terms[f"confidence/s{s}"] == pytest.approx(expected, rel=1e-6)
@@ -216,8 +234,9 @@ _CONF = [0.9, 0.9, 0.3, 0.25]
 #: the terms by hand (GT: d = 10, n = (0, 0, 1) everywhere)
 _LD = [0.125, 1.5, 0.5, 0.0]
 _LN = [0.2 / 3, 0.0, 0.4 / 3, 1 / 3]
-_LC_PLAIN = [0.0, 0.9, 0.0, 0.75]  # |Δ| = 0.5 (= C1: neither), 2 (> C2: c), 1 (neither), 0 (< C1: 1 − c)
-_LC = [v / 2 for v in _LC_PLAIN]  # class-balanced (the default): each scale has one class, weighed ½
+_LC_PLAIN = [0.0, 0.9, 0.0, 0.75]  # linear: |Δ| = 0.5 (= C1: neither), 2 (> C2: c), 1 (neither), 0 (< C1: 1 − c)
+#: the default (log form, class-balanced): −log(1 − 0.9) at s = 1 (wrong), −log 0.25 at s = 3 (right), each class ½
+_LC = [0.0, -math.log(0.1) / 2, 0.0, -math.log(0.25) / 2]
 
 
 def _batch(b=1, h=8, w=8, d=10.0):
@@ -260,8 +279,8 @@ def test_ninet_loss_equals_the_hand_summed_formula():
     assert isinstance(out, LossTerms)
     lam_s = [1.0, 0.8, 0.8, 0.6]
     expected = sum(lam_s[s] * (5.0 * _LD[s] + 50.0 * _LN[s] + 1.0 * _LC[s]) for s in range(4))
-    # = 1.0·(0.625 + 3.333) + 0.8·(7.5 + 0.45) + 0.8·(2.5 + 6.667) + 0.6·(16.667 + 0.375)
-    assert expected == pytest.approx(3.958333 + 6.36 + 7.333333 + 10.225)
+    # = 1.0·(0.625 + 3.333) + 0.8·(7.5 + 1.1513) + 0.8·(2.5 + 6.667) + 0.6·(16.667 + 0.6931)
+    assert expected == pytest.approx(3.958333 + 6.921034 + 7.333333 + 10.415888, rel=1e-6)
     assert out.total.item() == pytest.approx(expected, rel=1e-6)
     for s in range(4):
         assert out.terms[f"disparity/s{s}"] == pytest.approx(_LD[s], abs=1e-6)
@@ -269,7 +288,7 @@ def test_ninet_loss_equals_the_hand_summed_formula():
         assert out.terms[f"confidence/s{s}"] == pytest.approx(_LC[s], abs=1e-6)
     assert out.terms["disparity"] == pytest.approx(0.625 + 0.8 * 7.5 + 0.8 * 2.5, rel=1e-6)
     assert out.terms["normal"] == pytest.approx(50 * (0.2 / 3 + 0.8 * 0.4 / 3 + 0.6 / 3), rel=1e-6)
-    assert out.terms["confidence"] == pytest.approx(0.8 * 0.45 + 0.6 * 0.375, rel=1e-6)
+    assert out.terms["confidence"] == pytest.approx(0.8 * _LC[1] + 0.6 * _LC[3], rel=1e-6)
     parts = out.terms["disparity"] + out.terms["normal"] + out.terms["confidence"]
     assert out.terms["total"] == pytest.approx(parts, rel=1e-6) and all(
         isinstance(v, float) for v in out.terms.values()
@@ -277,10 +296,10 @@ def test_ninet_loss_equals_the_hand_summed_formula():
 
 
 def test_ninet_loss_custom_weights():
-    weights = LossWeights(scales=(0.0, 1.0, 0.0, 0.0), disparity=2.0, normal=0.0, confidence=3.0)
+    weights = LossWeights(scales=(0.0, 1.0, 0.0, 0.0), disparity=2.0, normal=0.0, confidence=3.0, confidence_log=False)
     out = NINetLoss(weights)(_output(), _batch())
     assert out.total.item() == pytest.approx(2.0 * 1.5 + 3.0 * 0.45, rel=1e-6)
-    plain = LossWeights(scales=(0.0, 1.0, 0.0, 0.6), disparity=0.0, normal=0.0, confidence_balanced=False)
+    plain = LossWeights(scales=(0.0, 1.0, 0.0, 0.6), disparity=0.0, normal=0.0, confidence_balanced=False, confidence_log=False)
     assert NINetLoss(plain)(_output(), _batch()).total.item() == pytest.approx(0.9 + 0.6 * 0.75, rel=1e-6)
 
 
@@ -295,8 +314,10 @@ def test_variants_without_normals_or_confidence_skip_those_terms():
     # a batch without normals is fine for a model without the normal branch
     batch = SimpleNamespace(disparity=torch.full((1, 1, 8, 8), 10.0), valid=torch.ones(1, 1, 8, 8, dtype=torch.bool))
     assert NINetLoss()(_output(normals=False, confidence=True), batch).terms["confidence"] == pytest.approx(
-        0.8 * 0.45 + 0.6 * 0.375, rel=1e-6
+        0.8 * _LC[1] + 0.6 * _LC[3], rel=1e-6
     )
+    linear = NINetLoss(LossWeights(confidence_log=False))(_output(normals=False, confidence=True), batch)
+    assert linear.terms["confidence"] == pytest.approx(0.8 * 0.45 + 0.6 * 0.375, rel=1e-6)  # the paper's HITNet form
 
 
 def test_gradients_reach_every_pyramid_level():

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
+from typing import Any
 
 from ninet.errors import ConfigError
 
@@ -94,11 +96,36 @@ class SynthConfig:
         scale = width / cls.width
         max_disp = float(max_disp if max_disp is not None else min(192.0, width / 3))
         lo, hi = cls.object_size
-        return cls(
-            height=height,
-            width=width,
-            max_disp=max_disp,
-            object_size=(max(4.0, lo * scale), max(8.0, hi * scale)),
-            background_disp=(0.0, min(cls.background_disp[1], max_disp / 6)),
+        values = {
+            "object_size": (max(4.0, lo * scale), max(8.0, hi * scale)),
+            "background_disp": (0.0, min(cls.background_disp[1], max_disp / 6)),
             **overrides,
-        )
+        }
+        return cls(height=height, width=width, max_disp=max_disp, **values)
+
+    @classmethod
+    def parse_overrides(cls, options: dict[str, str]) -> dict[str, Any]:
+        """Generator fields from text (a synth spec's ``@objects=10:30@photo_fraction=0.9``): ranges as ``min:max``.
+
+        ``height``, ``width`` and ``max_disp`` are not among them (the spec's ``HxW`` sets the size).
+
+        Raises:
+            ConfigError: an unknown field, or text that is not a number (or a ``min:max`` range for a range field).
+        """
+        fields = {f.name: f for f in dataclasses.fields(cls) if f.name not in ("height", "width", "max_disp", "textures")}
+        out: dict[str, Any] = {}
+        for key, text in options.items():
+            if key not in fields:
+                raise ConfigError(f"unknown option '{key}' (synth takes HxW, seed, textures, val and the generator settings {', '.join(fields)})")
+            default = getattr(cls, key)
+            try:
+                if isinstance(default, tuple):
+                    lo, hi = text.split(":")
+                    kind = int if isinstance(default[0], int) else float
+                    out[key] = (kind(lo), kind(hi))
+                else:
+                    out[key] = int(text) if isinstance(default, int) else float(text)
+            except ValueError:
+                shape = "min:max" if isinstance(default, tuple) else ("a whole number" if isinstance(default, int) else "a number")
+                raise ConfigError(f"synth option '{key}={text}': expected {shape}") from None
+        return out

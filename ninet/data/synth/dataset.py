@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from torch.utils.data import Dataset
@@ -38,11 +39,12 @@ class SyntheticDataset(Dataset):
         textures: str | Path | None = None,
         transform: Transform | None = None,
         validation: bool = False,
+        generator: dict[str, Any] | None = None,
     ):
         from ninet.data.synth.scene import SynthConfig
 
         self.count = count
-        self.config = SynthConfig.for_size(height, width, max_disp)
+        self.config = SynthConfig.for_size(height, width, max_disp, **(generator or {}))
         self.seed = seed + (VALIDATION_SEED_OFFSET if validation else 0)
         self.textures = Path(textures) if textures else None
         self.transform = transform
