@@ -57,7 +57,7 @@ def test_a_saturated_head_comes_back_only_under_the_log_form(log):
         optimiser.zero_grad()
         loss.backward()
         optimiser.step()
-    moved = [float(h.bias) + 48.0 for h in heads]
+    moved = [float(h.bias.detach()) + 48.0 for h in heads]
     if log:  # each step adds about ½ · share of right pixels to z, at every scale that has right pixels
         assert max(moved) > 1.0, moved
     else:
