@@ -18,8 +18,8 @@ from ninet.errors import ConfigError
 from ninet.train.config import SELECT_METRICS, TrainConfig
 from ninet_cli._util import Device, Precision
 from ninet_cli.train import (
-    AUGMENT_HELP,
-    REINIT_HELP,
+    AugmentOption,
+    ReinitOption,
     given_options,
     parse_assignments,
     parse_crop,
@@ -67,8 +67,8 @@ def adapt_command(
     loss: Annotated[Optional[list[str]], typer.Option("--loss", help=(
         "A loss weight KEY=VALUE; adapt's defaults are photometric=1 smoothness=0.1 (0 switches one off)."
     ))] = None,  # fmt: skip
-    augment: Annotated[Optional[list[str]], typer.Option("--augment", help=AUGMENT_HELP)] = None,
-    reinit: Annotated[Optional[list[str]], typer.Option("--reinit", help=REINIT_HELP)] = None,
+    augment: AugmentOption = None,
+    reinit: ReinitOption = None,
     set_: Annotated[Optional[list[str]], typer.Option("--set", help=(
         "A model option KEY=VALUE changed from the checkpoint's config (e.g. correlation_norm=domain); options that"
         " add or reshape weights fail to load."

@@ -21,14 +21,15 @@ DIVERGED_EXIT = 3
 _SCENEFLOW = PRESETS["sceneflow"]
 _METRIC_NAMES = {"bad1": "bad-1", "bad2": "bad-2", "bad3": "bad-3", "d1": "D1", "epe": "EPE"}
 _CROP = f"{TrainConfig.crop[0]}x{TrainConfig.crop[1]}"
-REINIT_HELP = (
-    "A part of the model to start afresh after --init/--from loads (e.g. confidence: every scale's confidence head);"
-    " repeat for several."
-)
-AUGMENT_HELP = (
+#: ``--augment`` and ``--reinit``, declared once for ``ninet train`` and ``ninet adapt``
+AugmentOption = Annotated[Optional[list[str]], typer.Option("--augment", help=(
     "An augmentation KEY=VALUE (a field of ninet.data.augment.Augment: greyscale=0.1, blur=0.3, noise=3,"
     " jpeg=0.3, vertical_shift=1, scale=0.8,1.2, …; ranges as min,max); repeat for several."
-)
+))]  # fmt: skip
+ReinitOption = Annotated[Optional[list[str]], typer.Option("--reinit", help=(
+    "A part of the model to start afresh after --init/--from loads (e.g. confidence: every scale's confidence head);"
+    " repeat for several."
+))]  # fmt: skip
 
 
 def given_options(ctx: typer.Context) -> dict[str, str]:
@@ -143,8 +144,8 @@ def train_command(
         "A loss weight KEY=VALUE (a field of LossWeights: disparity, normal, confidence, photometric,"
         " smoothness, …; e.g. photometric=1 smoothness=0.1 for sparse proxy ground truth); repeat for several."
     ))] = None,  # fmt: skip
-    augment: Annotated[Optional[list[str]], typer.Option("--augment", help=AUGMENT_HELP)] = None,
-    reinit: Annotated[Optional[list[str]], typer.Option("--reinit", help=REINIT_HELP)] = None,
+    augment: AugmentOption = None,
+    reinit: ReinitOption = None,
 ) -> int:
     """Train a variant; writes runs/NAME/ (config, metrics.jsonl, checkpoints, curves and prediction PNGs).
 

@@ -23,7 +23,10 @@ import numpy as np
 import torch
 
 from ninet.errors import ShapeError
+from ninet.eval.sums import BAD_THRESHOLDS
 
+#: the default bad-τ threshold, pixels: bad-2, the selection metric
+TAU = BAD_THRESHOLDS["bad2"]
 #: the confidence above which a pixel counts as confident
 THRESHOLD = 0.5
 #: fractions of a sparsification curve: 1/K … K/K
@@ -53,7 +56,7 @@ def _ranked_bad(confidence: np.ndarray, bad: np.ndarray, fractions: np.ndarray) 
     return before[group] + inside * group_bad[group]
 
 
-def sparsification(confidence: torch.Tensor, error: torch.Tensor, tau: float = 2.0, steps: int = SPARSIFICATION_STEPS) -> dict[str, np.ndarray]:
+def sparsification(confidence: torch.Tensor, error: torch.Tensor, tau: float = TAU, steps: int = SPARSIFICATION_STEPS) -> dict[str, np.ndarray]:
     """Sparsification curves of one image's evaluated pixels.
 
     Args:
@@ -77,7 +80,7 @@ def sparsification(confidence: torch.Tensor, error: torch.Tensor, tau: float = 2
     return {"fractions": fractions, "curve": curve, "oracle": oracle}
 
 
-def threshold_sums(confidence: torch.Tensor, error: torch.Tensor, tau: float = 2.0, threshold: float = THRESHOLD) -> dict[str, float]:
+def threshold_sums(confidence: torch.Tensor, error: torch.Tensor, tau: float = TAU, threshold: float = THRESHOLD) -> dict[str, float]:
     """Pixels and bad-τ pixels above and at-or-below ``threshold`` (sums, to add over images).
 
     Args:
@@ -101,7 +104,7 @@ class ConfidenceAccumulator:
         threshold: the confidence threshold of the split.
     """
 
-    def __init__(self, tau: float = 2.0, threshold: float = THRESHOLD, steps: int = SPARSIFICATION_STEPS):
+    def __init__(self, tau: float = TAU, threshold: float = THRESHOLD, steps: int = SPARSIFICATION_STEPS):
         self.tau, self.threshold, self.steps = tau, threshold, steps
         self.sums = {"high_pixels": 0.0, "high_bad": 0.0, "low_pixels": 0.0, "low_bad": 0.0}
         self.curves: list[np.ndarray] = []
