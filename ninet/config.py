@@ -40,6 +40,10 @@ CORRELATION_NORMS = ("none", "domain")
 #: the gain of the authors' unnormalised Scharr kernel over a true derivative (Σ|w|/2 of
 #: [[-3,0,3],[-10,0,10],[-3,0,3]]; ``ninet.data.normals.gradient_kernels``)
 AUTHORS_KERNEL_GAIN = 32.0
+#: the gain normal maps are shown (``normals.png``) and their spread is measured at: the authors' kernel,
+#: n ∝ (−32 ∂d/∂x, −32 ∂d/∂y, 1), which stands in for the camera frame's f / d without a calibration. At
+#: gain 1 every real surface tilts by a few degrees (∂d/∂x ≈ d/f · tan θ) and a scene's ground truth is flat
+NORMAL_DISPLAY_GAIN = AUTHORS_KERNEL_GAIN
 
 
 @dataclass(frozen=True)

@@ -204,7 +204,10 @@ def eval_command(
     spread = report.normal_spread or {}
     if spread.get("pred") is not None:
         gt = f", ground truth {spread['gt']:.1f}°" if spread.get("gt") is not None else ""
-        console.print(f"normal spread (median angle to the mean normal): predicted {spread['pred']:.1f}°{gt}", highlight=False)
+        console.print(
+            f"normal spread (median angle to the mean normal, at the gain normals.png shows): predicted {spread['pred']:.1f}°{gt}",
+            highlight=False,
+        )
     for skipped in report.skipped:
         console.print(f"[yellow]•[/] skipped {skipped}", highlight=False)
     if csv is not None:

@@ -24,7 +24,7 @@ _CROP = f"{TrainConfig.crop[0]}x{TrainConfig.crop[1]}"
 #: ``--augment`` and ``--reinit``, declared once for ``ninet train`` and ``ninet adapt``
 AugmentOption = Annotated[Optional[list[str]], typer.Option("--augment", help=(
     "An augmentation KEY=VALUE (a field of ninet.data.augment.Augment: greyscale=0.1, blur=0.3, noise=3,"
-    " jpeg=0.3, vertical_shift=1, scale=0.8,1.2, …; ranges as min,max); repeat for several."
+    " jpeg=0.3, vertical_shift=1, scale=0.8:1.2, …; ranges as min:max); repeat for several."
 ))]  # fmt: skip
 ReinitOption = Annotated[Optional[list[str]], typer.Option("--reinit", help=(
     "A part of the model to start afresh after --init/--from loads (e.g. confidence: every scale's confidence head);"

@@ -104,8 +104,8 @@ def main() -> None:
         "Under each table, the other two outputs: whether the confidence ranks the errors (share of pixels above 0.5, "
         "bad-2 above and below, the sparsification AUC with the oracle's and that of no ranking; SGBM's confidence is 1 "
         "where it matched, 0 where a hole was filled; `ninet.eval.confidence`) and the normal spread (median angle to "
-        "the image's mean normal, mean over images; the ground truth's in brackets where the set has it; a constant "
-        "normal map spreads 0°).",
+        "the image's mean normal, mean over images, at the gain normals.png shows (32, the authors' kernel); the ground "
+        "truth's in brackets where the set has it; a constant normal map spreads 0°).",
         "",
     ]
     wins, total = 0, 0

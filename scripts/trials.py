@@ -1,12 +1,15 @@
 """Generator and augmentation trials at equal budget, decided on the real validation sets (issue 16, item 4).
 
 Each trial is one ``ninet adapt`` run from the same checkpoint, on the same proxies and synthetic mix, for
-the same number of steps, with one change; the table compares each run's best mean validation bad-2
-(the selection metric) with the baseline's. Runs that finished are read again, not rerun, so the script
-resumes across sessions (``--out`` on a disk that survives, or run it in parts with ``--only``).
+the same number of steps, with one change. Its last checkpoint (equal budget: no selection among a
+trial's own validations) is then measured on the whole validation sets (Middlebury 2005/2006 and
+DrivingStereo, every pair), and the table compares each trial's mean bad-2 with the baseline's. One row
+repeats the baseline with another seed: the spread between the two is the noise floor a change has to
+clear. Runs that finished (and their scores) are read again, not rerun, so the script resumes across
+sessions (``--out`` on a disk that survives, or run it in parts with ``--only``).
 
     python scripts/trials.py --from ninet/weights/default.safetensors --proxies PROXIES \\
-        --fixtures ../shared/data --steps 100 --out /tmp/trials -o docs/trials.md
+        --fixtures ../shared/data --steps 50 --out /tmp/trials -o docs/trials.md
 
 PROXIES: ``ninet proxies`` of the unlabelled folders (see the model card). Training needs the machine
 alone: the trials run one after another.
@@ -16,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import subprocess
 import sys
 import time
@@ -24,6 +28,9 @@ from pathlib import Path
 #: name → (what changes, extra ``ninet adapt`` arguments, extra synthetic-mix options)
 TRIALS: dict[str, tuple[str, list[str], str]] = {
     "baseline": ("the default recipe (proxies, 30 % synthetic, photometric + smoothness)", [], ""),
+    "baseline-seed1": ("the baseline again with seed 1 (the noise floor)", ["--seed", "1"], ""),
+    "ndp-floor": ("Eq. 5 with the floor max(1, Σ|a c|) instead of the checkpoint's literal max(ε, Σ|a c|)",
+                  ["--set", "affinity_normalisation=nlspn"], ""),
     "objects": ("10–30 objects per synthetic scene (default 4–14)", [], "@objects=10:30"),
     "photos": ("photo textures on 90 % of the surfaces (default 60 %)", [], "@photo_fraction=0.9"),
     "range": ("a deeper disparity distribution: scenes reach 30–100 % of max_disp (default 12.5–100 %)", [], "@scene_disp=0.3:1.0"),
@@ -36,26 +43,35 @@ TRIALS: dict[str, tuple[str, list[str], str]] = {
     "jpeg": ("JPEG round trip, 30 % of the views, quality 40–95", ["--augment", "jpeg=0.3"], ""),
     "vertical": ("vertical misalignment of the right view, up to ±1 px", ["--augment", "vertical_shift=1"], ""),
     "domain-norm": ("domain-normalised correlation features (DSMNet)", ["--set", "correlation_norm=domain"], ""),
+    "lr-5e-5": ("base learning rate 5e-5 instead of 2e-4 (same milestones)", ["--lr", "5e-5"], ""),
+    "huber-0.25": ("SmoothL1 β 0.25 instead of 1: sub-pixel errors pulled on harder (for bad-2)",
+                   ["--loss", "smooth_l1_beta=0.25"], ""),
+    "photometric-3": ("photometric weight 3 instead of 1: more of the dense, sub-pixel warp signal",
+                      ["--loss", "photometric=3"], ""),
 }
+
+#: label → spec (under ``--fixtures``) of the validation sets every trial is scored on
+VALIDATION = {"middlebury2005_2006": "middlebury:{}/middlebury2005_2006", "drivingstereo": "drivingstereo:{}/drivingstereo"}
 
 
 def adapt_args(args: argparse.Namespace, name: str) -> list[str]:
     """The ``ninet adapt`` command line of trial ``name``."""
     _, extra, synth_options = TRIALS[name]
     fixtures = Path(args.fixtures)
+    seed = [] if "--seed" in extra else ["--seed", str(args.seed)]
     return [
         "ninet", "adapt", "--from", str(args.from_), "--data", f"proxy:{args.proxies}",
         "--mix", f"synth@textures={fixtures / 'textures'}{synth_options}@0.3",
         "--val", f"middlebury:{fixtures / 'middlebury2005_2006'}", "--val", f"drivingstereo:{fixtures / 'drivingstereo'}",
         "--steps", str(args.steps), "--val-every", str(args.val_every), "--checkpoint-every", str(args.steps),
-        "--precision", args.precision, "--seed", str(args.seed), "--out", str(args.out), "--name", name, *extra,
+        "--precision", args.precision, *seed, "--out", str(args.out), "--name", name, *extra,
     ]  # fmt: skip
 
 
 def read_run(run: Path) -> dict | None:
-    """The best validation row (by mean bad-2) of a finished run, with its per-set numbers and speed; None if unfinished."""
+    """A finished run's in-run validations (its best row by mean bad-2, its last) and median speed; None if unfinished."""
     metrics = run / "metrics.jsonl"
-    if not metrics.is_file() or not (run / "best.safetensors").is_file():
+    if not metrics.is_file() or not (run / "last.safetensors").is_file():
         return None
     rows = [json.loads(line) for line in metrics.read_text().splitlines() if line.strip()]
     val = [r for r in rows if r.get("split") == "val" and r.get("bad2") is not None]
@@ -67,21 +83,52 @@ def read_run(run: Path) -> dict | None:
     return {"best": best, "last": val[-1], "speed": sorted(speeds)[len(speeds) // 2] if speeds else None}
 
 
-def table(results: dict[str, dict], steps: int) -> str:
-    """The markdown table: one row per trial, Δ against the baseline's best mean bad-2."""
-    base = results.get("baseline")
+def mean_of_sets(sets: dict[str, dict]) -> dict:
+    """``{"bad2", "epe", "sets"}``: the unweighted mean over the validation sets (the selection metric of ``ninet train``)."""
+    return {key: sum(v[key] for v in sets.values()) / len(sets) for key in ("bad2", "epe")} | {"sets": sets}
+
+
+def score(checkpoint: Path, fixtures: Path, cached: Path, evaluate=None) -> dict:
+    """``checkpoint`` on every pair of the validation sets, cached in ``cached`` (JSON) and read from it
+    again while the checkpoint file is the one scored (same path, size and modification time)."""
+    stat = Path(checkpoint).stat()
+    stamp = {"checkpoint": str(checkpoint), "size": stat.st_size, "mtime_ns": stat.st_mtime_ns}
+    if cached.is_file():
+        result = json.loads(cached.read_text())
+        if result.get("scored") == stamp:
+            return result
+    if evaluate is None:
+        from ninet.eval import evaluate
+    sets = {}
+    for label, spec in VALIDATION.items():
+        report = evaluate(spec.format(fixtures), checkpoint, method="network", precision="fp32").to_json()
+        sets[label] = {"bad2": report["bad2"], "epe": report["epe"], "pairs": report["images"]}
+    result = mean_of_sets(sets) | {"scored": stamp}
+    cached.write_text(json.dumps(result, indent=1))
+    return result
+
+
+def table(scores: dict[str, dict], runs: dict[str, dict], steps: int, start: dict | None = None) -> str:
+    """The markdown table: one row per trial, Δ against the baseline's mean bad-2 (every validation pair, last step)."""
+    base = scores.get("baseline")
+    pairs = " + ".join(str(v["pairs"]) for v in next(iter(scores.values()))["sets"].values()) if scores else "0"
     lines = [
-        f"| trial | change | best step (of {steps}) | mean val bad-2 % | Δ vs baseline | mean val EPE px | Middlebury 2005/06 bad-2 / EPE | DrivingStereo bad-2 / EPE |",
-        "|---|---|---:|---:|---:|---:|---|---|",
+        f"| trial | change | mean val bad-2 % ({pairs} pairs, step {steps}) | Δ vs baseline | mean val EPE px |"
+        " Middlebury 2005/06 bad-2 / EPE | DrivingStereo bad-2 / EPE | in-run best (8 + 8 pairs): step, bad-2 | samples/s |",
+        "|---|---|---:|---:|---:|---|---|---|---:|",
     ]
-    for name, result in results.items():
-        best = result["best"]
-        sets = best.get("sets", {})
-        cell = lambda label: (f"{sets[label]['bad2']:.1f} / {sets[label]['epe']:.2f}" if label in sets else "–")  # noqa: E731
-        delta = f"{best['bad2'] - base['best']['bad2']:+.2f}" if base is not None and name != "baseline" else ""
+    cell = lambda result, label: f"{result['sets'][label]['bad2']:.1f} / {result['sets'][label]['epe']:.2f}"  # noqa: E731
+    if start is not None:
+        sets = " | ".join(cell(start, label) for label in VALIDATION)
+        lines.append(f"| (start) | the checkpoint every trial starts from | {start['bad2']:.2f} | | {start['epe']:.2f} | {sets} | | |")
+    for name, result in scores.items():
+        delta = f"{result['bad2'] - base['bad2']:+.2f}" if base is not None and name != "baseline" else ""
+        sets = " | ".join(cell(result, label) for label in VALIDATION)
+        run = runs[name]
+        speed = f"{run['speed']:.2f}" if run["speed"] else "–"
         lines.append(
-            f"| {name} | {TRIALS[name][0]} | {best['step']} | {best['bad2']:.2f} | {delta} | {best['epe']:.2f} |"
-            f" {cell('middlebury2005_2006')} | {cell('drivingstereo')} |"
+            f"| {name} | {TRIALS[name][0]} | {result['bad2']:.2f} | {delta} | {result['epe']:.2f} | {sets} |"
+            f" {run['best']['step']}, {run['best']['bad2']:.1f} | {speed} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -91,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--from", dest="from_", required=True, help="the checkpoint every trial starts from")
     parser.add_argument("--proxies", required=True, help="ninet proxies folder of the unlabelled pairs")
     parser.add_argument("--fixtures", default="../shared/data")
-    parser.add_argument("--steps", type=int, default=100)
+    parser.add_argument("--steps", type=int, default=50)
     parser.add_argument("--val-every", type=int, default=50)
     parser.add_argument("--precision", default="auto")
     parser.add_argument("--seed", type=int, default=0)
@@ -99,6 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", nargs="*", choices=list(TRIALS), help="run only these trials (the table lists every finished one)")
     parser.add_argument("-o", "--output", type=Path, help="write the markdown table here")
     args = parser.parse_args(argv)
+    fixtures = Path(args.fixtures)
     for name in args.only or list(TRIALS):
         if read_run(args.out / name) is not None:
             print(f"{name}: finished before, read again", flush=True)
@@ -107,13 +155,18 @@ def main(argv: list[str] | None = None) -> int:
         run = args.out / name
         command = ["ninet", "adapt", "--resume", str(run)] if (run / "config.json").is_file() else adapt_args(args, name)
         print(f"{name}: {' '.join(command)}", flush=True)
-        done = subprocess.run(command, stdout=subprocess.DEVNULL)
+        # the ninet beside this interpreter when the environment is not activated
+        ninet = shutil.which("ninet") or str(Path(sys.executable).parent / "ninet")
+        done = subprocess.run([ninet, *command[1:]], stdout=subprocess.DEVNULL)
         if done.returncode != 0:
             print(f"{name}: ninet adapt exited {done.returncode}", file=sys.stderr)
             return done.returncode
-        print(f"{name}: {time.perf_counter() - started:.0f} s", flush=True)
-    results = {name: r for name in TRIALS if (r := read_run(args.out / name)) is not None}
-    text = table(results, args.steps)
+        score(run / "last.safetensors", fixtures, run / "validation.json")
+        print(f"{name}: {time.perf_counter() - started:.0f} s with its validation", flush=True)
+    runs = {name: r for name in TRIALS if (r := read_run(args.out / name)) is not None}
+    scores = {name: score(args.out / name / "last.safetensors", fixtures, args.out / name / "validation.json") for name in runs}
+    start = score(Path(args.from_), fixtures, args.out / "start-validation.json")
+    text = table(scores, runs, args.steps, start)
     print(text)
     if args.output is not None:
         args.output.write_text(text)

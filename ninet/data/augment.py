@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from ninet.errors import ConfigError
+from ninet.overrides import describe, parse_field
 
 #: per-pixel maps and how they are resampled when scaling
 _MAPS = ("disparity", "valid", "normals", "normal_valid", "normal_weight", "occlusion")
@@ -60,7 +61,7 @@ class Augment:
     def with_overrides(cls, crop: tuple[int, int] | None, overrides: dict[str, Any] | None = None) -> Augment:
         """An :class:`Augment` with ``crop`` and the fields ``overrides`` names (``ninet train --augment KEY=VALUE``).
 
-        A range field takes ``"min,max"`` (text) or a pair.
+        A range field takes ``"min:max"`` (or ``"min,max"``, or a pair; :mod:`ninet.overrides`).
 
         Raises:
             ConfigError: an unknown field, or a value of the wrong kind or out of range.
@@ -70,21 +71,11 @@ class Augment:
         for key, value in (overrides or {}).items():
             if key not in fields:
                 raise ConfigError(f"--augment {key}: unknown augmentation; known: {', '.join(fields)}")
-            default = getattr(cls, key)
+            default, is_range = getattr(cls, key), key == "scale"
             try:
-                if isinstance(default, tuple) or key == "scale":
-                    parts = value.split(",") if isinstance(value, str) else list(value)
-                    pair = tuple(float(v) for v in parts)
-                    if len(pair) != 2 or not pair[0] <= pair[1]:
-                        raise ValueError
-                    values[key] = tuple(int(v) for v in pair) if key == "jpeg_quality" else pair
-                else:
-                    if isinstance(value, bool):
-                        raise ValueError
-                    values[key] = float(value)
+                values[key] = parse_field(default, value, is_range)
             except (TypeError, ValueError):
-                kind = "min,max" if isinstance(default, tuple) or key == "scale" else "a number"
-                raise ConfigError(f"--augment {key}={value}: expected {kind}") from None
+                raise ConfigError(f"--augment {key}={value}: expected {describe(default, is_range)}") from None
         augment = cls(crop=crop, **values)
         problem = augment.problem()
         if problem is not None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from ninet.config import NORMAL_DISPLAY_GAIN
 from ninet.errors import ShapeError
 from ninet.geometry import rescale_normals
 
@@ -58,16 +59,18 @@ def histogram_median(hist: np.ndarray) -> float | None:
     return 0.5 * (centre((n - 1) // 2) + centre(n // 2))
 
 
-def normal_spread(normals: torch.Tensor, valid: torch.Tensor | None = None) -> float | None:
+def normal_spread(normals: torch.Tensor, valid: torch.Tensor | None = None, gain: float = NORMAL_DISPLAY_GAIN) -> float | None:
     """How much the normals of one image vary: the median angle to their mean direction, degrees.
 
-    A map of one constant normal (the collapse issue 16 describes) gives 0; a Middlebury scene's
-    ground truth gives several degrees. Measured on true-derivative (gain 1) normals, as
-    :class:`~ninet.io.prediction.Prediction` and the datasets hold them.
+    A map of one constant normal (the collapse issue 16 describes) gives 0. Measured at the gain
+    ``normals.png`` shows (:data:`ninet.config.NORMAL_DISPLAY_GAIN`, 32): at gain 1 a Middlebury
+    scene's ground truth spreads 3–4°, at 32 some 50°.
 
     Args:
-        normals: (3, H, W) normals (normalised here).
+        normals: (3, H, W) true-derivative (gain 1) normals, as :class:`~ninet.io.prediction.Prediction`
+            and the datasets hold them (normalised here).
         valid: (H, W) or (1, H, W) bool, the pixels to measure; None: all.
+        gain: the kernel gain to measure at (:func:`ninet.geometry.rescale_normals`); 1: as given.
 
     Returns:
         Degrees in [0, 180], None where no pixel is valid.
@@ -79,7 +82,7 @@ def normal_spread(normals: torch.Tensor, valid: torch.Tensor | None = None) -> f
     """
     if normals.dim() != 3 or normals.shape[0] != 3:
         raise ShapeError(f"normals: expected a (3, H, W) map, got {tuple(normals.shape)}")
-    n = normals.double().reshape(3, -1)
+    n = rescale_normals(normals.double(), 1.0, gain, axis=0).reshape(3, -1)
     if valid is not None:
         n = n[:, valid.reshape(-1).to(torch.bool)]
     if n.shape[1] == 0:

@@ -89,7 +89,7 @@ class TrainConfig:
     checkpoint_every: int = 100
     #: stop after this many consecutive steps with a NaN/inf loss or gradient
     max_bad_steps: int = 10
-    #: LossWeights overrides (e.g. {"normal": 10.0})
+    #: LossWeights overrides (e.g. {"normal": 10.0}); a run read back from its config.json holds every weight
     loss: dict[str, float] = field(default_factory=dict)
     #: :class:`ninet.data.augment.Augment` overrides (``--augment KEY=VALUE``, e.g. {"jpeg": 0.3})
     augment: dict[str, Any] = field(default_factory=dict)
@@ -181,11 +181,24 @@ class TrainConfig:
         a run from before ``select`` keeps choosing its best checkpoint by EPE, as it started)."""
         return cls(**{"select": "epe", **values, "model": NINetConfig.from_stored(values["model"])})
 
+    def loss_weights(self):
+        """The :class:`~ninet.train.losses.LossWeights` this run trains with: the defaults, the model's
+        ``max_disp``, and the ``loss`` overrides."""
+        from ninet.train.losses import LossWeights
+
+        return LossWeights(**{"max_disp": float(self.model.max_disp), **self.loss})
+
     def save(self, path: Path, **extra: Any) -> None:
-        """Write ``{"train": to_dict(), **extra}`` as JSON."""
+        """Write ``{"train": to_dict(), "loss_weights": every weight, **extra}`` as JSON.
+
+        ``loss_weights`` holds the complete :meth:`loss_weights`, so a resumed run keeps training with the
+        weights it started with even where a later ninet changes a default (:meth:`load` reads them back).
+        """
         from ninet.io.files import write_bytes
 
-        write_bytes(path, json.dumps({"train": self.to_dict(), **extra}, indent=2, default=str).encode())
+        weights = dataclasses.asdict(self.loss_weights())
+        body = {"train": self.to_dict(), "loss_weights": weights, **extra}
+        write_bytes(path, json.dumps(body, indent=2, default=str).encode())
 
     @classmethod
     def load(cls, path: Path) -> "TrainConfig":
@@ -197,11 +210,25 @@ class TrainConfig:
         try:
             saved = json.loads(path.read_text())
             values = _upgraded(saved["train"], saved.get("model"))
+            if "loss_weights" in saved:  # every weight as the run started (before: the overrides only)
+                values["loss"] = _known_loss_weights(saved["loss_weights"])
             return cls.from_dict(values)
         except NinetError as exc:
             raise ConfigError(f"{path}: {exc}") from None
         except (OSError, json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:
             raise ConfigError(f"{path}: not a ninet run config ({exc})") from None
+
+
+def _known_loss_weights(weights: dict[str, Any]) -> dict[str, Any]:
+    """A saved ``loss_weights`` object as overrides: the fields this ninet's LossWeights has (one a later
+    version dropped is left out), ``scales`` back to a tuple."""
+    from ninet.train.losses import LossWeights
+
+    known = {f.name for f in dataclasses.fields(LossWeights)}
+    out = {k: v for k, v in weights.items() if k in known}
+    if "scales" in out:
+        out["scales"] = tuple(out["scales"])
+    return out
 
 
 def _is_int(value: Any) -> bool:

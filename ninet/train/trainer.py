@@ -16,7 +16,8 @@ from torch.utils.data import DataLoader
 from ninet.checkpoint import load_weights, save_checkpoint
 from ninet.data.sample import collate
 from ninet.errors import CheckpointError, ConfigError, DataError, DistributedError
-from ninet.train.losses import LossWeights, NINetLoss, normal_only_loss
+from ninet.geometry import rescale_normals
+from ninet.train.losses import NINetLoss, normal_only_loss
 from ninet.eval import MetricAccumulator
 from ninet.registry import create_model
 from ninet.runtime import autocast, memory_format, resolve_device, resolve_precision
@@ -147,7 +148,7 @@ class Trainer:
         self.schedule = Schedule.build(total, steps_per_epoch, c.lr, normal_fraction, c.milestones, c.lr_factors)
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=c.lr, betas=c.betas)
         self.scaler = torch.amp.GradScaler("cuda") if self.precision == "fp16" else None
-        self.loss_fn = NINetLoss(LossWeights(**{"max_disp": float(c.model.max_disp), **c.loss}))
+        self.loss_fn = NINetLoss(c.loss_weights())
         self.step, self.skipped, self.bad_in_a_row, self.best_epe, self.best_score = 0, 0, 0, None, None
         self.last_val: dict[str, Any] | None = None
         if self.resume:
@@ -402,5 +403,7 @@ class Trainer:
         left = (sample.left.permute(1, 2, 0).numpy() * 255).round().astype("uint8")
         pred = disparity[0, 0].cpu().numpy()
         target, valid = sample.disparity[0].numpy(), sample.valid[0].numpy()
-        normals = out.normals[0].float().permute(1, 2, 0).cpu().numpy() if out.normals is not None else None
+        normals = None
+        if out.normals is not None:  # the network's kernel gain → true-derivative normals, as the panel takes them
+            normals = rescale_normals(out.normals[0].float(), out.normal_gain, 1.0, axis=0).permute(1, 2, 0).cpu().numpy()
         self.run.save_prediction(left, pred, normals, abs(pred - target), valid, float(self.config.model.max_disp))

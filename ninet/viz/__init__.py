@@ -11,6 +11,7 @@ point-cloud renderer (imported on its own: it may load Open3D).
 from ninet.viz.images import (
     KITTI_ERROR_COLORS,
     KITTI_ERROR_THRESHOLDS,
+    NORMAL_DISPLAY_GAIN,
     colorize_confidence,
     colorize_disparity,
     colorize_error,
@@ -25,7 +26,7 @@ from ninet.viz.images import (
 from ninet.viz.plot import PALETTE, plot_curves
 
 __all__ = [
-    "KITTI_ERROR_COLORS", "KITTI_ERROR_THRESHOLDS", "PALETTE", "colorize_confidence", "colorize_disparity",
+    "KITTI_ERROR_COLORS", "KITTI_ERROR_THRESHOLDS", "NORMAL_DISPLAY_GAIN", "PALETTE", "colorize_confidence", "colorize_disparity",
     "colorize_error", "colorize_normals", "label", "plot_curves", "prediction_panel", "prediction_pictures", "save_png",
     "scale_bar_height", "tile",
 ]

@@ -20,7 +20,9 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
+from ninet.config import NORMAL_DISPLAY_GAIN
 from ninet.errors import ConfigError, DataError, ShapeError
+from ninet.geometry import rescale_normals
 from ninet.io.image import write_image
 from ninet.viz.bars import colormap_rgb as _colormap
 from ninet.viz.bars import error_legend, scale_bar_height
@@ -33,6 +35,7 @@ if TYPE_CHECKING:
 __all__ = [
     "KITTI_ERROR_COLORS",
     "KITTI_ERROR_THRESHOLDS",
+    "NORMAL_DISPLAY_GAIN",
     "PALETTE",
     "colorize_confidence",
     "colorize_disparity",
@@ -139,22 +142,33 @@ def colorize_disparity(
     return image
 
 
-def colorize_normals(normals, valid=None) -> np.ndarray:
+def colorize_normals(normals, valid=None, gain: float | None = None) -> np.ndarray:
     """A normal map: RGB = (n + 1) / 2 · 255, so R is x (right), G is y (down), B is z (towards the camera).
+
+    Shown at a kernel gain (:func:`ninet.geometry.rescale_normals`): true-derivative normals
+    (gain 1, as predictions and datasets hold them) tilt by atan(|∇d|), under 3° for most real surfaces
+    (∂d/∂x ≈ d/f · tan θ, e.g. d/f = 0.03), so at gain 1 a scene's ground truth is one flat colour. The
+    default :data:`NORMAL_DISPLAY_GAIN` (32, the authors' kernel: n ∝ (−32 ∂d/∂x, −32 ∂d/∂y, 1)) stands
+    in for the camera frame's f / d where no calibration is at hand.
 
     Args:
         normals: (H, W, 3) float unit vectors (x, y, z) in ninet's convention (disparity-space
-            normals with z > 0, as :func:`ninet.data.normals.normals_from_disparity_np` returns);
-            components are clipped to [-1, 1].
+            normals with z ≥ 0, true-derivative, as :func:`ninet.data.normals.normals_from_disparity_np`
+            returns); components are clipped to [-1, 1].
         valid: (H, W) bool, or None for every finite pixel; invalid pixels are black.
+        gain: the kernel gain to show them at; None: :data:`NORMAL_DISPLAY_GAIN`; 1: as given
+            (e.g. camera-frame normals).
 
     Returns:
         (H, W, 3) uint8 RGB; a fronto-parallel surface (0, 0, 1) is (128, 128, 255).
     """
     normals = _array(normals, "normals", "H W 3")
     mask = _mask(normals, valid)
-    n = np.clip(np.nan_to_num(normals.astype(np.float64)), -1.0, 1.0)
-    image = np.round((n + 1.0) * 127.5).astype(np.uint8)
+    n = np.nan_to_num(normals.astype(np.float64))
+    gain = NORMAL_DISPLAY_GAIN if gain is None else gain
+    if gain != 1:
+        n = rescale_normals(n, 1.0, gain)
+    image = np.round((np.clip(n, -1.0, 1.0) + 1.0) * 127.5).astype(np.uint8)
     image[~mask] = 0
     return image
 
@@ -332,7 +346,8 @@ def prediction_panel(
     Args:
         left: (H, W, 3) uint8 RGB left image.
         disparity: (H, W) float predicted disparity, pixels; shown with its scale bar.
-        normals: (H, W, 3) float predicted unit normals, or None to leave the cell out.
+        normals: (H, W, 3) float predicted true-derivative (gain 1) unit normals, shown at
+            :data:`~ninet.config.NORMAL_DISPLAY_GAIN` (:func:`colorize_normals`), or None to leave the cell out.
         error: (H, W) float |prediction − ground truth| in pixels, or None to leave the cell out; shown
             with the legend of its KITTI colour classes (px).
         valid: (H, W) bool ground-truth mask for the error map and ``ground_truth`` (the predictions are dense).

@@ -38,7 +38,7 @@ def test_cli_table_and_csv(monkeypatch, capsys, fixtures, tmp_path):
         "occlusion: dataset",
         "confidence > 0.5 on",  # SGBM's matched pixels against its filled holes
         "sparsification AUC",
-        "normal spread (median angle to the mean normal): predicted",
+        "normal spread (median angle to the mean normal, at the gain normals.png shows): predicted",
     ):
         assert text in out, text
     assert "fg" not in out.split("metric")[1].split("\n")[0]  # no KITTI regions for Middlebury

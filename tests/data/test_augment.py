@@ -113,10 +113,11 @@ def test_effects_change_the_views_and_nothing_else():
 
 
 def test_overrides_parse_ranges_and_refuse_bad_values():
-    aug = Augment.with_overrides((64, 64), {"jpeg": 0.3, "jpeg_quality": "30,90", "scale": [0.8, 1.2], "noise": 3})
+    aug = Augment.with_overrides((64, 64), {"jpeg": 0.3, "jpeg_quality": "30:90", "scale": [0.8, 1.2], "noise": 3})
     assert aug.crop == (64, 64) and aug.jpeg == 0.3 and aug.jpeg_quality == (30, 90) and aug.scale == (0.8, 1.2) and aug.noise == 3.0
     assert Augment.with_overrides((64, 64), {}) == Augment(crop=(64, 64))
-    for bad, words in (({"blurr": 0.1}, "unknown augmentation"), ({"jpeg": 2}, "probability"), ({"gamma": "1.2"}, "min,max"),
-                       ({"noise": "lots"}, "a number"), ({"jpeg_quality": "90,30"}, "min,max")):  # fmt: skip
+    assert Augment.with_overrides(None, {"blur_sigma": "0.5,2"}).blur_sigma == (0.5, 2.0)  # the comma form reads too
+    for bad, words in (({"blurr": 0.1}, "unknown augmentation"), ({"jpeg": 2}, "probability"), ({"gamma": "1.2"}, "min:max"),
+                       ({"noise": "lots"}, "a number"), ({"jpeg_quality": "90:30"}, "min:max"), ({"jpeg_quality": "30:90.5"}, "min:max")):  # fmt: skip
         with pytest.raises(ConfigError, match=words):
             Augment.with_overrides((64, 64), bad)

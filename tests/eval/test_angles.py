@@ -81,7 +81,9 @@ def test_normal_spread_by_hand():
     # three normals tilted 0°, +10° and -10° about y from the z axis: the mean is z, the median angle 10°
     t = math.radians(10.0)
     n = torch.tensor([[0.0, math.sin(t), -math.sin(t)], [0.0, 0.0, 0.0], [1.0, math.cos(t), math.cos(t)]], dtype=torch.float64).view(3, 1, 3)
-    assert normal_spread(n) == pytest.approx(10.0, abs=1e-9)
+    assert normal_spread(n, gain=1) == pytest.approx(10.0, abs=1e-9)
+    # at gain 32 the tilted ones are (±32 sin t, 0, cos t): atan(32 tan 10°) = 79.97°
+    assert normal_spread(n) == pytest.approx(math.degrees(math.atan(32 * math.tan(t))), abs=1e-9)
     # the valid mask leaves the tilted ones out; no valid pixel gives None
     assert normal_spread(n, torch.tensor([[True, False, False]])) == pytest.approx(0.0, abs=1e-5)
     assert normal_spread(n, torch.zeros(1, 3, dtype=torch.bool)) is None

@@ -1,5 +1,6 @@
 """A run's config: the network carried whole, saved and read back, and run folders of the earlier layout."""
 
+import dataclasses
 import json
 
 import pytest
@@ -29,7 +30,21 @@ def test_the_model_config_round_trips_whole(tmp_path):
     saved = json.loads((tmp_path / "config.json").read_text())
     assert saved["train"]["model"]["max_disp"] == 96 and "max_disp" not in {k for k in saved["train"] if k != "model"}
     back = TrainConfig.load(tmp_path / "config.json")
-    assert back == config and back.model.propagation_iterations == 3 and back.crop == (128, 256)
+    assert dataclasses.replace(back, loss={}) == config and back.model.propagation_iterations == 3 and back.crop == (128, 256)
+    assert back.loss_weights() == config.loss_weights() and back.loss_weights().max_disp == 96.0
+
+
+def test_a_resumed_run_keeps_the_loss_weights_it_started_with(tmp_path):
+    config = TrainConfig(model=get_config("ldp", width=0.5, max_disp=96), steps=7, crop=(128, 256), loss={"photometric": 1.0})
+    config.save(tmp_path / "config.json")
+    saved = json.loads((tmp_path / "config.json").read_text())
+    assert saved["train"]["loss"] == {"photometric": 1.0}  # what was asked for, as given
+    assert saved["loss_weights"]["photometric"] == 1.0 and saved["loss_weights"]["normal"] == 50.0
+    # a default that changed after the run started (confidence_log did): the run keeps its own
+    saved["loss_weights"]["confidence_log"] = False
+    (tmp_path / "config.json").write_text(json.dumps(saved))
+    weights = TrainConfig.load(tmp_path / "config.json").loss_weights()
+    assert weights.confidence_log is False and weights.photometric == 1.0 and weights.scales == (1.0, 0.8, 0.8, 0.6)
 
 
 def test_the_default_model_is_lite_arl_ndp():

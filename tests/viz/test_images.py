@@ -108,6 +108,15 @@ def test_normals_convention():
     assert (out[0, 2] == 0).all() and (out[0, 3] == 0).all()  # invalid, non-finite
 
 
+def test_normals_are_shown_at_the_authors_gain():
+    # a true-derivative normal of ∂d/∂x = 0.03 (a plane turned ≈ 45° at d/f = 0.03) tilts 1.7°: at gain 32 it is
+    # (−0.96, 0, 1) / 1.386 = (−0.693, 0, 0.721): R = round(0.307 · 127.5) = 39, B = round(1.721 · 127.5) = 219
+    n = np.array([[[-0.03, 0.0, 1.0]]]) / np.hypot(0.03, 1.0)
+    assert tuple(viz.colorize_normals(n)[0, 0]) == (39, 128, 219)
+    assert tuple(viz.colorize_normals(n, gain=1)[0, 0]) == (124, 128, 255)  # as given: within 4 levels of flat
+    assert viz.NORMAL_DISPLAY_GAIN == 32.0
+
+
 @pytest.mark.parametrize("index", range(1, len(DEVKIT)))
 def test_error_colours_switch_at_devkit_thresholds(index):
     t = DEVKIT[index][0]

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ninet.errors import ConfigError
+from ninet.overrides import describe, parse_field
 
 
 @dataclass(frozen=True)
@@ -119,13 +120,7 @@ class SynthConfig:
                 raise ConfigError(f"unknown option '{key}' (synth takes HxW, seed, textures, val and the generator settings {', '.join(fields)})")
             default = getattr(cls, key)
             try:
-                if isinstance(default, tuple):
-                    lo, hi = text.split(":")
-                    kind = int if isinstance(default[0], int) else float
-                    out[key] = (kind(lo), kind(hi))
-                else:
-                    out[key] = int(text) if isinstance(default, int) else float(text)
-            except ValueError:
-                shape = "min:max" if isinstance(default, tuple) else ("a whole number" if isinstance(default, int) else "a number")
-                raise ConfigError(f"synth option '{key}={text}': expected {shape}") from None
+                out[key] = parse_field(default, text)
+            except (TypeError, ValueError):
+                raise ConfigError(f"synth option '{key}={text}': expected {describe(default)}") from None
         return out
