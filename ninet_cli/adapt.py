@@ -19,6 +19,7 @@ from ninet.train.config import SELECT_METRICS, TrainConfig
 from ninet_cli._util import Device, Precision
 from ninet_cli.train import (
     AugmentOption,
+    FreezeBnOption,
     ReinitOption,
     given_options,
     parse_assignments,
@@ -69,6 +70,7 @@ def adapt_command(
     ))] = None,  # fmt: skip
     augment: AugmentOption = None,
     reinit: ReinitOption = None,
+    freeze_bn: FreezeBnOption = False,
     set_: Annotated[Optional[list[str]], typer.Option("--set", help=(
         "A model option KEY=VALUE changed from the checkpoint's config (e.g. correlation_norm=domain); options that"
         " add or reshape weights fail to load."
@@ -103,7 +105,7 @@ def adapt_command(
         batch_size=batch_size, crop=parse_crop(crop), lr=lr, milestones=parse_milestones(milestones), precision=precision, device=device, seed=seed,
         checkpoint_every=checkpoint_every, log_every=log_every, val_every=val_every, out=out, name=name,
         init_checkpoint=str(from_), loss={**ADAPT_LOSS, **parse_loss_weights(loss or [])},
-        augment=parse_assignments(augment or [], "--augment"), reinit=tuple(reinit or ()),
+        augment=parse_assignments(augment or [], "--augment"), reinit=tuple(reinit or ()), freeze_bn=freeze_bn,
     )  # fmt: skip
     warn_about_roles(config)
     return run_training(config)

@@ -21,10 +21,14 @@ DIVERGED_EXIT = 3
 _SCENEFLOW = PRESETS["sceneflow"]
 _METRIC_NAMES = {"bad1": "bad-1", "bad2": "bad-2", "bad3": "bad-3", "d1": "D1", "epe": "EPE"}
 _CROP = f"{TrainConfig.crop[0]}x{TrainConfig.crop[1]}"
-#: ``--augment`` and ``--reinit``, declared once for ``ninet train`` and ``ninet adapt``
+#: ``--augment``, ``--freeze-bn`` and ``--reinit``, declared once for ``ninet train`` and ``ninet adapt``
 AugmentOption = Annotated[Optional[list[str]], typer.Option("--augment", help=(
     "An augmentation KEY=VALUE (a field of ninet.data.augment.Augment: greyscale=0.1, blur=0.3, noise=3,"
     " jpeg=0.3, vertical_shift=1, scale=0.8:1.2, …; ranges as min:max); repeat for several."
+))]  # fmt: skip
+FreezeBnOption = Annotated[bool, typer.Option(help=(
+    "Keep BatchNorm statistics fixed (the running mean and variance the checkpoint brought; batch-2 crops otherwise"
+    " move them every step)."
 ))]  # fmt: skip
 ReinitOption = Annotated[Optional[list[str]], typer.Option("--reinit", help=(
     "A part of the model to start afresh after --init/--from loads (e.g. confidence: every scale's confidence head);"
@@ -124,7 +128,7 @@ def train_command(
     preset: Annotated[Optional[str], typer.Option(
         help=f"'sceneflow': the paper's schedule (§4.3): {_SCENEFLOW['epochs']:g} epochs, the first 40 the normal branch alone.",
     )] = None,  # fmt: skip
-    freeze_bn: Annotated[bool, typer.Option(help="Keep BatchNorm statistics fixed.")] = False,
+    freeze_bn: FreezeBnOption = False,
     checkpoint_every: Annotated[int, typer.Option(help="Steps between checkpoints.")] = 100,
     log_every: Annotated[int, typer.Option(help="Steps between metrics.jsonl rows (and progress lines when piped).", min=1)] = 10,
     val_every: Annotated[int, typer.Option(help="Steps between validations (0: epoch ends only).")] = 0,

@@ -43,6 +43,8 @@ TRIALS: dict[str, tuple[str, list[str], str]] = {
     "jpeg": ("JPEG round trip, 30 % of the views, quality 40–95", ["--augment", "jpeg=0.3"], ""),
     "vertical": ("vertical misalignment of the right view, up to ±1 px", ["--augment", "vertical_shift=1"], ""),
     "domain-norm": ("domain-normalised correlation features (DSMNet)", ["--set", "correlation_norm=domain"], ""),
+    "freeze-bn": ("BatchNorm running statistics kept as the checkpoint brought them (batch-2 crops move them)",
+                  ["--freeze-bn"], ""),
     "lr-5e-5": ("base learning rate 5e-5 instead of 2e-4 (same milestones)", ["--lr", "5e-5"], ""),
     "huber-0.25": ("SmoothL1 β 0.25 instead of 1: sub-pixel errors pulled on harder (for bad-2)",
                    ["--loss", "smooth_l1_beta=0.25"], ""),
@@ -114,21 +116,20 @@ def table(scores: dict[str, dict], runs: dict[str, dict], steps: int, start: dic
     pairs = " + ".join(str(v["pairs"]) for v in next(iter(scores.values()))["sets"].values()) if scores else "0"
     lines = [
         f"| trial | change | mean val bad-2 % ({pairs} pairs, step {steps}) | Δ vs baseline | mean val EPE px |"
-        " Middlebury 2005/06 bad-2 / EPE | DrivingStereo bad-2 / EPE | in-run best (8 + 8 pairs): step, bad-2 | samples/s |",
-        "|---|---|---:|---:|---:|---|---|---|---:|",
+        " Middlebury 2005/06 bad-2 / EPE | DrivingStereo bad-2 / EPE | in-run validation (8 + 8 pairs): step, bad-2 |",
+        "|---|---|---:|---:|---:|---|---|---|",
     ]
     cell = lambda result, label: f"{result['sets'][label]['bad2']:.1f} / {result['sets'][label]['epe']:.2f}"  # noqa: E731
     if start is not None:
         sets = " | ".join(cell(start, label) for label in VALIDATION)
-        lines.append(f"| (start) | the checkpoint every trial starts from | {start['bad2']:.2f} | | {start['epe']:.2f} | {sets} | | |")
+        lines.append(f"| (start) | the checkpoint every trial starts from | {start['bad2']:.2f} | | {start['epe']:.2f} | {sets} | |")
     for name, result in scores.items():
         delta = f"{result['bad2'] - base['bad2']:+.2f}" if base is not None and name != "baseline" else ""
         sets = " | ".join(cell(result, label) for label in VALIDATION)
-        run = runs[name]
-        speed = f"{run['speed']:.2f}" if run["speed"] else "–"
+        best = runs[name]["best"]
         lines.append(
             f"| {name} | {TRIALS[name][0]} | {result['bad2']:.2f} | {delta} | {result['epe']:.2f} | {sets} |"
-            f" {run['best']['step']}, {run['best']['bad2']:.1f} | {speed} |"
+            f" {best['step']}, {best['bad2']:.1f} |"
         )
     return "\n".join(lines) + "\n"
 

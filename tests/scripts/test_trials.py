@@ -71,9 +71,9 @@ def test_finished_runs_their_scores_and_the_table(trials, tmp_path):
                                                 "drivingstereo": {"bad2": 45.0, "epe": 4.0, "pairs": 10}}}  # fmt: skip
     lines = trials.table(scores, runs, 100, start).splitlines()
     assert "26 + 10 pairs, step 100" in lines[0]
-    assert lines[2].startswith("| (start) |") and "| 53.00 | | 5.00 | 61.0 / 6.00 | 45.0 / 4.00 |" in lines[2]
-    assert lines[3].startswith("| baseline |") and "| 50.00 |  | 4.50 | 60.0 / 6.00 | 40.0 / 3.00 | 100, 58.0 | 0.40 |" in lines[3]
-    assert lines[4].startswith("| jpeg |") and "| 49.00 | -1.00 | 4.25 | 57.0 / 5.00 | 41.0 / 3.50 | 50, 57.0 |" in lines[4]
+    assert lines[2].startswith("| (start) |") and lines[2].endswith("| 53.00 | | 5.00 | 61.0 / 6.00 | 45.0 / 4.00 | |")
+    assert lines[3].startswith("| baseline |") and lines[3].endswith("| 50.00 |  | 4.50 | 60.0 / 6.00 | 40.0 / 3.00 | 100, 58.0 |")
+    assert lines[4].startswith("| jpeg |") and lines[4].endswith("| 49.00 | -1.00 | 4.25 | 57.0 / 5.00 | 41.0 / 3.50 | 50, 57.0 |")
 
 
 def test_every_trial_is_one_adapt_command(trials, tmp_path):

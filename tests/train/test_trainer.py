@@ -165,3 +165,19 @@ def test_a_failed_run_removes_only_a_folder_it_created(tmp_path, monkeypatch):
     with pytest.raises(DataError):
         Trainer(tiny(tmp_path), run_path=mine).fit()
     assert (mine / "notes.txt").read_text() == "keep" and (mine / "config.json").exists()
+
+
+def test_freeze_bn_keeps_the_running_statistics_and_trains_the_rest(tmp_path):
+    start = tmp_path / "start.safetensors"
+    torch.manual_seed(0)
+    ninet.save_checkpoint(start, ninet.create_model("arl-ndp", width=0.125, max_disp=64))
+    before = ninet.checkpoint.read_tensors(start)
+    runs = {}
+    for frozen in (True, False):
+        config = tiny(tmp_path, steps=2, init_checkpoint=str(start), freeze_bn=frozen, name=f"frozen-{frozen}")
+        runs[frozen] = ninet.checkpoint.read_tensors(Trainer(config).fit().run_dir / LAST)
+    stats = [k for k in before if k.endswith(("running_mean", "running_var"))]
+    assert stats and all(torch.equal(runs[True][k], before[k]) for k in stats)  # frozen: as the checkpoint brought them
+    assert any(not torch.equal(runs[False][k], before[k]) for k in stats)  # not frozen: batch statistics moved them
+    convs = [k for k in before if k.endswith("conv1.weight")]
+    assert any(not torch.equal(runs[True][k], before[k]) for k in convs)  # the weights still trained
