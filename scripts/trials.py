@@ -127,8 +127,9 @@ def table(scores: dict[str, dict], runs: dict[str, dict], steps: int, start: dic
         delta = f"{result['bad2'] - base['bad2']:+.2f}" if base is not None and name != "baseline" else ""
         sets = " | ".join(cell(result, label) for label in VALIDATION)
         best = runs[name]["best"]
+        change = TRIALS[name][0].replace("|", "\\|")  # a | of its own would split the row
         lines.append(
-            f"| {name} | {TRIALS[name][0]} | {result['bad2']:.2f} | {delta} | {result['epe']:.2f} | {sets} |"
+            f"| {name} | {change} | {result['bad2']:.2f} | {delta} | {result['epe']:.2f} | {sets} |"
             f" {best['step']}, {best['bad2']:.1f} |"
         )
     return "\n".join(lines) + "\n"

@@ -73,6 +73,8 @@ def test_finished_runs_their_scores_and_the_table(trials, tmp_path):
     assert "26 + 10 pairs, step 100" in lines[0]
     assert lines[2].startswith("| (start) |") and lines[2].endswith("| 53.00 | | 5.00 | 61.0 / 6.00 | 45.0 / 4.00 | |")
     assert lines[3].startswith("| baseline |") and lines[3].endswith("| 50.00 |  | 4.50 | 60.0 / 6.00 | 40.0 / 3.00 | 100, 58.0 |")
+    floor = trials.table({"ndp-floor": scores["jpeg"]}, {"ndp-floor": runs["jpeg"]}, 100).splitlines()[2]
+    assert floor.count(" | ") == 7 and "Σ\\|a c\\|" in floor  # a | in a description does not split the row
     assert lines[4].startswith("| jpeg |") and lines[4].endswith("| 49.00 | -1.00 | 4.25 | 57.0 / 5.00 | 41.0 / 3.50 | 50, 57.0 |")
 
 
