@@ -21,6 +21,7 @@ from ninet_cli.train import (
     AugmentOption,
     FreezeBnOption,
     ReinitOption,
+    WarmupOption,
     given_options,
     parse_assignments,
     parse_crop,
@@ -71,6 +72,7 @@ def adapt_command(
     augment: AugmentOption = None,
     reinit: ReinitOption = None,
     freeze_bn: FreezeBnOption = False,
+    warmup: WarmupOption = 0,
     set_: Annotated[Optional[list[str]], typer.Option("--set", help=(
         "A model option KEY=VALUE changed from the checkpoint's config (e.g. correlation_norm=domain); options that"
         " add or reshape weights fail to load."
@@ -106,6 +108,7 @@ def adapt_command(
         checkpoint_every=checkpoint_every, log_every=log_every, val_every=val_every, out=out, name=name,
         init_checkpoint=str(from_), loss={**ADAPT_LOSS, **parse_loss_weights(loss or [])},
         augment=parse_assignments(augment or [], "--augment"), reinit=tuple(reinit or ()), freeze_bn=freeze_bn,
+        warmup=warmup,
     )  # fmt: skip
     warn_about_roles(config)
     return run_training(config)

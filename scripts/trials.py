@@ -45,6 +45,7 @@ TRIALS: dict[str, tuple[str, list[str], str]] = {
     "domain-norm": ("domain-normalised correlation features (DSMNet)", ["--set", "correlation_norm=domain"], ""),
     "freeze-bn": ("BatchNorm running statistics kept as the checkpoint brought them (batch-2 crops move them)",
                   ["--freeze-bn"], ""),
+    "warmup-20": ("a linear lr warm-up over the first 20 of the 50 steps", ["--warmup", "20"], ""),
     "lr-5e-5": ("base learning rate 5e-5 instead of 2e-4 (same milestones)", ["--lr", "5e-5"], ""),
     "huber-0.25": ("SmoothL1 β 0.25 instead of 1: sub-pixel errors pulled on harder (for bad-2)",
                    ["--loss", "smooth_l1_beta=0.25"], ""),

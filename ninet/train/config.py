@@ -77,6 +77,8 @@ class TrainConfig:
     milestones: tuple[float, ...] = (20 / 150, 40 / 150, 100 / 150)
     lr_factors: tuple[float, ...] = (0.4, 0.1, 0.04)
     betas: tuple[float, float] = (0.9, 0.999)
+    #: steps of linear lr warm-up from the run's start (:class:`ninet.train.schedule.Schedule`); 0: none
+    warmup: int = 0
     precision: str = "auto"
     device: str = "auto"
     workers: int = 0
@@ -123,7 +125,7 @@ class TrainConfig:
         counts = {"--batch-size": (self.batch_size, 1), "--steps": (self.steps, 1), "--log-every": (self.log_every, 1),
                   "--checkpoint-every": (self.checkpoint_every, 1), "--max-bad-steps": (self.max_bad_steps, 1),
                   "--val-every": (self.val_every, 0), "--workers": (self.workers, 0), "--seed": (self.seed, 0),
-                  "val_count": (self.val_count, 1)}  # fmt: skip
+                  "val_count": (self.val_count, 1), "--warmup": (self.warmup, 0)}  # fmt: skip
         for option, (value, least) in counts.items():
             if value is not None and (not _is_int(value) or value < least):
                 return f"{option} must be a whole number ≥ {least}, got {value}"

@@ -13,7 +13,8 @@ class Schedule:
 
     ``normal_steps`` steps train the normal branch alone (normal loss only), the rest are joint.
     Joint-phase lr: ``base_lr`` × the factor of the last milestone passed. A shorter run keeps the
-    same shape: every length is a fraction of the run.
+    same shape: every length is a fraction of the run. The first ``warmup_steps`` steps of the run
+    scale it by (step + 1) / warmup_steps (a linear warm-up).
     """
 
     total_steps: int
@@ -22,14 +23,15 @@ class Schedule:
     base_lr: float
     milestones: tuple[int, ...]
     factors: tuple[float, ...]
+    warmup_steps: int = 0
 
     @classmethod
     def build(cls, total_steps: int, steps_per_epoch: int, base_lr: float, normal_fraction: float,
-              milestones: tuple[float, ...], factors: tuple[float, ...]) -> "Schedule":  # fmt: skip
+              milestones: tuple[float, ...], factors: tuple[float, ...], warmup_steps: int = 0) -> "Schedule":  # fmt: skip
         normal = int(round(total_steps * normal_fraction))
         joint = total_steps - normal
         absolute = tuple(normal + int(math.ceil(joint * m)) for m in milestones)
-        return cls(total_steps, max(1, steps_per_epoch), normal, base_lr, absolute, tuple(factors))
+        return cls(total_steps, max(1, steps_per_epoch), normal, base_lr, absolute, tuple(factors), warmup_steps)
 
     def phase(self, step: int) -> str:
         """"normal" during normal pre-training, else "joint"."""
@@ -38,7 +40,10 @@ class Schedule:
     def lr(self, step: int) -> float:
         """Learning rate of step ``step`` (0-based)."""
         passed = bisect.bisect_right(self.milestones, step)
-        return self.base_lr * (self.factors[passed - 1] if passed else 1.0)
+        lr = self.base_lr * (self.factors[passed - 1] if passed else 1.0)
+        if step < self.warmup_steps:
+            lr *= (step + 1) / self.warmup_steps
+        return lr
 
     def epoch(self, step: int) -> int:
         return step // self.steps_per_epoch

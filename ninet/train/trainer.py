@@ -145,7 +145,7 @@ class Trainer:
         steps_per_epoch = self.sampler.batches_per_epoch
         total = c.steps or int(math.ceil((c.epochs or 1.0) * steps_per_epoch))
         normal_fraction = c.normal_fraction if c.model.normal_branch else 0.0
-        self.schedule = Schedule.build(total, steps_per_epoch, c.lr, normal_fraction, c.milestones, c.lr_factors)
+        self.schedule = Schedule.build(total, steps_per_epoch, c.lr, normal_fraction, c.milestones, c.lr_factors, c.warmup)
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=c.lr, betas=c.betas)
         self.scaler = torch.amp.GradScaler("cuda") if self.precision == "fp16" else None
         self.loss_fn = NINetLoss(c.loss_weights())

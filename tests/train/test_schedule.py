@@ -23,6 +23,15 @@ def test_shorter_runs_keep_the_shape():
     assert TrainConfig.with_preset("sceneflow", batch_size=2).batch_size == 2  # explicit values win
 
 
+def test_warmup_ramps_the_first_steps_linearly():
+    # warm-up 4 of 10 steps, one milestone at half the run (× 0.1): 1/4, 2/4, 3/4, 4/4 of 1e-3, then 1e-3 until step 5
+    s = Schedule.build(10, 10, 1e-3, 0.0, (0.5,), (0.1,), warmup_steps=4)
+    assert [s.lr(t) for t in range(7)] == pytest.approx([2.5e-4, 5e-4, 7.5e-4, 1e-3, 1e-3, 1e-4, 1e-4])
+    assert Schedule.build(10, 10, 1e-3, 0.0, (), ()).lr(0) == 1e-3  # none by default
+    with pytest.raises(ConfigError, match="--warmup"):
+        TrainConfig(warmup=-1)
+
+
 def test_epoch_ends():
     s = Schedule.build(10, 4, 1e-3, 0.0, (), ())
     assert [t for t in range(10) if s.is_epoch_end(t)] == [3, 7] and s.epoch(4) == 1

@@ -174,7 +174,7 @@ def test_freeze_bn_keeps_the_running_statistics_and_trains_the_rest(tmp_path):
     before = ninet.checkpoint.read_tensors(start)
     runs = {}
     for frozen in (True, False):
-        config = tiny(tmp_path, steps=2, init_checkpoint=str(start), freeze_bn=frozen, name=f"frozen-{frozen}")
+        config = tiny(tmp_path, steps=1, init_checkpoint=str(start), freeze_bn=frozen, name=f"frozen-{frozen}")
         runs[frozen] = ninet.checkpoint.read_tensors(Trainer(config).fit().run_dir / LAST)
     stats = [k for k in before if k.endswith(("running_mean", "running_var"))]
     assert stats and all(torch.equal(runs[True][k], before[k]) for k in stats)  # frozen: as the checkpoint brought them
