@@ -19,7 +19,7 @@ import torch
 from safetensors.torch import save_file
 
 from ninet.config import NINetConfig
-from ninet.errors import CheckpointError, ConfigError
+from ninet.errors import CheckpointError, ConfigError, DataError
 from ninet.io.files import atomic_write
 from ninet.io.safetensors import open_safetensors
 
@@ -169,4 +169,48 @@ def export_checkpoint(source: str | Path, target: str | Path, dtype: torch.dtype
     meta = {**meta, **info, "stored_dtype": str(dtype).replace("torch.", "")}
     target = Path(target)
     atomic_write(target, lambda tmp: save_file(tensors, str(tmp), metadata={METADATA_KEY: json.dumps(meta)}))
+    return target
+
+
+def average_checkpoints(sources: list[str | Path], target: str | Path, **info: Any) -> Path:
+    """Write the uniform average of several checkpoints of one model (weight averaging, Izmailov et al. 2018).
+
+    Every floating-point tensor is the mean of the sources' (accumulated in float64, stored in the first
+    source's dtype), BatchNorm running statistics included; integer tensors (BatchNorm's batch counters)
+    are the last source's. The metadata is the last source's, with its metrics dropped (they described
+    that source) and ``averaged_from`` listing each source's path and step.
+
+    Raises:
+        CheckpointError: fewer than two sources, or sources whose configs or tensor names, shapes or
+            dtypes differ (naming the first that differs from the first source).
+        DataError: ``target`` cannot be written, or is one of the sources (checked before anything is read).
+    """
+    from ninet.io.files import check_output_file
+
+    if len(sources) < 2:
+        raise CheckpointError(f"averaging needs at least two checkpoints, got {len(sources)}")
+    target = check_output_file(target, (".safetensors",), "checkpoint")
+    if target.resolve() in {Path(path).resolve() for path in sources}:
+        raise DataError(f"{target}: is one of the checkpoints to average; write the average elsewhere")
+    metas = [read_metadata(path) for path in sources]
+    first, tensors = Path(sources[0]), read_tensors(sources[0])
+    sums = {k: v.double() if v.is_floating_point() else v for k, v in tensors.items()}
+    for path, meta in zip(sources[1:], metas[1:]):
+        if meta["config"] != metas[0]["config"]:
+            differ = sorted(k for k in {**meta["config"], **metas[0]["config"]} if meta["config"].get(k) != metas[0]["config"].get(k))
+            raise CheckpointError(f"{path}: config differs from {first}'s ({', '.join(differ[:4])}); only one model's checkpoints average")
+        other = read_tensors(path)
+        if {k: (v.shape, v.dtype) for k, v in other.items()} != {k: (v.shape, v.dtype) for k, v in tensors.items()}:
+            raise CheckpointError(f"{path}: tensor names, shapes or dtypes differ from {first}'s")
+        for key, value in other.items():
+            sums[key] = sums[key] + value.double() if value.is_floating_point() else value
+    averaged = {k: (v / len(sources)).to(tensors[k].dtype) if v.is_floating_point() else v for k, v in sums.items()}
+    meta = {
+        **metas[-1],
+        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "metrics": {},
+        "averaged_from": [{"path": str(path), "step": meta.get("step")} for path, meta in zip(sources, metas)],
+        **info,
+    }
+    atomic_write(target, lambda tmp: save_file(averaged, str(tmp), metadata={METADATA_KEY: json.dumps(meta)}))
     return target

@@ -215,12 +215,12 @@ def export_onnx(checkpoint: str | Path | None, output: str | Path, opset: int = 
     """
     from ninet.checkpoint import load_checkpoint
     from ninet.predict import default_checkpoint
-    from ninet.predict.batch import check_output_file
+    from ninet.io.files import check_output_file
     from ninet.registry import create_model
 
     _require_onnx()
     _check_opset(opset)
-    check_output_file(Path(output))
+    check_output_file(output, (".onnx",), "ONNX")
     if checkpoint is None and variant is not None:
         return export_model(create_model(variant).eval(), output, opset, source=f"untrained {variant}")
     path = Path(checkpoint) if checkpoint is not None else default_checkpoint()

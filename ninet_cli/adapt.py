@@ -20,7 +20,9 @@ from ninet_cli._util import Device, Precision
 from ninet_cli.train import (
     AugmentOption,
     FreezeBnOption,
+    KeepOption,
     ReinitOption,
+    ValCountOption,
     WarmupOption,
     given_options,
     parse_assignments,
@@ -81,7 +83,9 @@ def adapt_command(
     device: Device = "auto",
     seed: Annotated[int, typer.Option(help="Seed of data order and augmentation.")] = 0,
     checkpoint_every: Annotated[int, typer.Option(help="Steps between checkpoints.")] = 100,
+    keep_checkpoints: KeepOption = TrainConfig.keep_checkpoints,
     log_every: Annotated[int, typer.Option(help="Steps between metrics.jsonl rows.", min=1)] = 10,
+    val_count: ValCountOption = TrainConfig.val_count,
     val_every: Annotated[int, typer.Option(help="Steps between validations (0: epoch ends only).")] = 50,
     out: Annotated[str, typer.Option(help="Folder of runs.")] = "runs",
     name: Annotated[Optional[str], typer.Option(help="Run name (default VARIANT-TIME).")] = None,
@@ -105,7 +109,7 @@ def adapt_command(
     config = TrainConfig(
         model=model, data=data, mix=mix_spec, mix_fraction=fraction, val=tuple(val or ()), select=select, steps=steps,
         batch_size=batch_size, crop=parse_crop(crop), lr=lr, milestones=parse_milestones(milestones), precision=precision, device=device, seed=seed,
-        checkpoint_every=checkpoint_every, log_every=log_every, val_every=val_every, out=out, name=name,
+        checkpoint_every=checkpoint_every, keep_checkpoints=keep_checkpoints, log_every=log_every, val_every=val_every, val_count=val_count, out=out, name=name,
         init_checkpoint=str(from_), loss={**ADAPT_LOSS, **parse_loss_weights(loss or [])},
         augment=parse_assignments(augment or [], "--augment"), reinit=tuple(reinit or ()), freeze_bn=freeze_bn,
         warmup=warmup,

@@ -9,7 +9,7 @@ import typer
 from rich.markup import escape
 
 from ninet.errors import NinetError
-from ninet_cli import ablate, adapt, bench, data, demo, finetune, infer, info, pointcloud, proxies, pseudo_normals, synth, train, variants
+from ninet_cli import ablate, adapt, average, bench, data, demo, finetune, infer, info, pointcloud, proxies, pseudo_normals, synth, train, variants
 from ninet_cli import eval as eval_cli
 from ninet_cli import export as export_cli
 from ninet_cli._util import err_console
@@ -37,6 +37,7 @@ app.command("ablate")(ablate.ablate_command)
 app.command("pointcloud")(pointcloud.pointcloud_command)
 app.command("pseudo-normals")(pseudo_normals.pseudo_normals_command)
 app.command("proxies")(proxies.proxies_command)
+app.command("average")(average.average_command)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -21,7 +21,7 @@ DIVERGED_EXIT = 3
 _SCENEFLOW = PRESETS["sceneflow"]
 _METRIC_NAMES = {"bad1": "bad-1", "bad2": "bad-2", "bad3": "bad-3", "d1": "D1", "epe": "EPE"}
 _CROP = f"{TrainConfig.crop[0]}x{TrainConfig.crop[1]}"
-#: ``--augment``, ``--freeze-bn``, ``--warmup`` and ``--reinit``, declared once for ``ninet train`` and ``ninet adapt``
+#: ``--augment``, ``--freeze-bn``, ``--warmup``, ``--val-count``, ``--keep-checkpoints`` and ``--reinit``, declared once for ``ninet train`` and ``ninet adapt``
 AugmentOption = Annotated[Optional[list[str]], typer.Option("--augment", help=(
     "An augmentation KEY=VALUE (a field of ninet.data.augment.Augment: greyscale=0.1, blur=0.3, noise=3,"
     " jpeg=0.3, vertical_shift=1, scale=0.8:1.2, …; ranges as min:max); repeat for several."
@@ -29,6 +29,12 @@ AugmentOption = Annotated[Optional[list[str]], typer.Option("--augment", help=(
 WarmupOption = Annotated[int, typer.Option(help=(
     "Steps of linear lr warm-up from the run's start (0: none)."
 ), min=0)]  # fmt: skip
+KeepOption = Annotated[int, typer.Option("--keep-checkpoints", help=(
+    "Checkpoints kept under checkpoints/, the newest (2: one to fall back to); more keep the history for ninet average."
+), min=1)]  # fmt: skip
+ValCountOption = Annotated[int, typer.Option(help=(
+    "Pairs of each --val set scored at each validation, evenly spaced through it (a set with fewer is scored whole)."
+), min=1)]  # fmt: skip
 FreezeBnOption = Annotated[bool, typer.Option(help=(
     "Keep BatchNorm statistics fixed (the running mean and variance the checkpoint brought; batch-2 crops otherwise"
     " move them every step)."
@@ -134,7 +140,9 @@ def train_command(
     freeze_bn: FreezeBnOption = False,
     warmup: WarmupOption = 0,
     checkpoint_every: Annotated[int, typer.Option(help="Steps between checkpoints.")] = 100,
+    keep_checkpoints: KeepOption = TrainConfig.keep_checkpoints,
     log_every: Annotated[int, typer.Option(help="Steps between metrics.jsonl rows (and progress lines when piped).", min=1)] = 10,
+    val_count: ValCountOption = TrainConfig.val_count,
     val_every: Annotated[int, typer.Option(help="Steps between validations (0: epoch ends only).")] = 0,
     out: Annotated[str, typer.Option(help="Folder of runs.")] = "runs",
     name: Annotated[Optional[str], typer.Option(help="Run name (default VARIANT-TIME).")] = None,
@@ -181,7 +189,7 @@ def train_command(
     config = TrainConfig.with_preset(
         preset, model=model, data=data, val=tuple(val or ()), select=select, epochs=epochs, steps=length, batch_size=explicit("batch_size", batch_size),
         crop=crop_hw, lr=explicit("lr", lr), precision=precision, device=device, workers=workers, seed=seed,
-        freeze_bn=freeze_bn, warmup=warmup, checkpoint_every=checkpoint_every, log_every=log_every, val_every=val_every, out=out,
+        freeze_bn=freeze_bn, warmup=warmup, checkpoint_every=checkpoint_every, keep_checkpoints=keep_checkpoints, log_every=log_every, val_every=val_every, val_count=val_count, out=out,
         name=name, init_checkpoint=str(init) if init is not None else None, milestones=parse_milestones(milestones),
         max_bad_steps=max_bad_steps, loss=parse_loss_weights(loss) if loss else None,
         augment=parse_assignments(augment, "--augment") if augment else None, reinit=tuple(reinit or ()),

@@ -4,8 +4,8 @@ import pytest
 import torch
 
 import ninet
-from ninet.checkpoint import load_weights, read_tensors
-from ninet.errors import CheckpointError
+from ninet.checkpoint import average_checkpoints, load_weights, read_tensors
+from ninet.errors import CheckpointError, DataError
 from ninet.train.state import load_training_state, save_training_state
 
 
@@ -141,3 +141,51 @@ def test_fp16_export_halves_the_size_and_loads_into_fp32(saved, tmp_path):
         original = model.state_dict()[key]
         if original.is_floating_point():
             torch.testing.assert_close(value, original.half().float())
+
+
+def _perturbed(seed: int, **config):
+    torch.manual_seed(seed)
+    model = ninet.create_model("ldp", max_disp=64, **config)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(torch.randn_like(p))
+        for name, buffer in model.named_buffers():
+            if name.endswith("num_batches_tracked"):
+                buffer.fill_(10 * seed)
+            elif buffer.is_floating_point():
+                buffer.add_(torch.rand_like(buffer))
+    return model
+
+
+def test_average_is_the_mean_of_each_tensor(tmp_path):
+    models = [_perturbed(seed) for seed in (1, 2, 3)]
+    paths = [ninet.save_checkpoint(tmp_path / f"s{i}.safetensors", m, metrics={"epe": i}, step=100 * i) for i, m in enumerate(models)]
+    average_checkpoints(paths, tmp_path / "mean.safetensors")
+    averaged = read_tensors(tmp_path / "mean.safetensors")
+    states = [m.state_dict() for m in models]
+    checked = 0
+    for key, value in averaged.items():
+        if key.endswith("num_batches_tracked"):  # a counter: the last source's
+            assert value.dtype == torch.int64 and int(value) == 30, key
+            continue
+        expected = (states[0][key].double() + states[1][key].double() + states[2][key].double()) / 3
+        assert value.dtype == torch.float32 and torch.allclose(value.double(), expected, atol=1e-6), key
+        checked += 1
+    assert checked == len([k for k in states[0] if not k.endswith("num_batches_tracked")])
+    model, meta = ninet.load_checkpoint(tmp_path / "mean.safetensors")
+    assert meta["metrics"] == {} and [s["step"] for s in meta["averaged_from"]] == [0, 100, 200]
+    assert meta["averaged_from"][2]["path"] == str(paths[2]) and model.config == models[0].config
+
+
+def test_average_refuses_mixed_models_and_overwriting_a_source(tmp_path):
+    a = ninet.save_checkpoint(tmp_path / "a.safetensors", _perturbed(1))
+    b = ninet.save_checkpoint(tmp_path / "b.safetensors", _perturbed(2, propagation_iterations=5))
+    with pytest.raises(CheckpointError, match=r"b\.safetensors: config differs from .*a\.safetensors's \(propagation_iterations\)"):
+        average_checkpoints([a, b], tmp_path / "mean.safetensors")
+    with pytest.raises(CheckpointError, match="at least two"):
+        average_checkpoints([a], tmp_path / "mean.safetensors")
+    before = a.read_bytes()
+    c = ninet.save_checkpoint(tmp_path / "c.safetensors", _perturbed(3))
+    with pytest.raises(DataError, match=r"a\.safetensors: is one of the checkpoints"):
+        average_checkpoints([a, c], tmp_path / "." / "a.safetensors")
+    assert a.read_bytes() == before and not (tmp_path / "mean.safetensors").exists()

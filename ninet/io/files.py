@@ -242,7 +242,7 @@ def atomic_write(path: str | os.PathLike, write, suffix: str = ".tmp", sync: boo
 def check_output_file(path: str | os.PathLike, extensions: tuple[str, ...], what: str) -> Path:
     """Refuse, before any work, a file path that :func:`atomic_write` could not create.
 
-    Checks the extension (case-insensitive), that ``path`` is not a folder, and that its parent
+    Checks that ``path`` is not a folder, its extension (case-insensitive), and that its parent
     folder exists, or can be created (:func:`atomic_write` creates missing folders): the nearest
     existing ancestor is a folder this process may write into. Nothing is created.
 
@@ -259,11 +259,11 @@ def check_output_file(path: str | os.PathLike, extensions: tuple[str, ...], what
         folder, a parent that is a file, or a folder that is not writable.
     """
     path = Path(path)
+    if path.is_dir():
+        raise DataError(f"{path}: is a folder, expected the name of a {what} file to write")
     if path.suffix.lower() not in extensions:
         found = repr(path.suffix) if path.suffix else "(none)"
         raise DataError(f"{path}: unsupported {what} extension {found}; supported: {', '.join(extensions)}")
-    if path.is_dir():
-        raise DataError(f"{path}: is a folder, expected the name of a {what} file to write")
     parent = path.parent
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent

@@ -70,18 +70,6 @@ def check_output_folder(out: Path, names: list[str] = ()) -> None:
     _probe(out)
 
 
-def check_output_file(path: Path) -> None:
-    """Refuse, before anything is computed, a file path that cannot be written (a folder there, a file
-    above it, no permission); nothing is created (:func:`check_output_folder`'s probe).
-
-    Raises:
-        DataError: one line naming the path and the problem.
-    """
-    if path.is_dir():
-        raise DataError(f"{path}: is a folder; give the file to write")
-    _probe(path.parent)
-
-
 def _probe(out: Path) -> None:
     """Create and remove a temporary folder in the nearest existing folder at or above ``out``."""
     parent = out

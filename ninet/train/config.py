@@ -89,6 +89,9 @@ class TrainConfig:
     #: validate every this many steps (besides each epoch end and the last step); 0: epoch ends only
     val_every: int = 0
     checkpoint_every: int = 100
+    #: checkpoints kept under checkpoints/ (the newest ones; 2 keeps one to fall back to); more keep a
+    #: run's history for ``ninet average``
+    keep_checkpoints: int = 2
     #: stop after this many consecutive steps with a NaN/inf loss or gradient
     max_bad_steps: int = 10
     #: LossWeights overrides (e.g. {"normal": 10.0}); a run read back from its config.json holds every weight
@@ -123,9 +126,10 @@ class TrainConfig:
         if len(self.crop) != 2 or not all(_is_int(c) for c in self.crop) or min(self.crop) < 64 or any(c % 64 for c in self.crop):
             return f"--crop must be HxW with both sides multiples of 64 (the network's stride), got {self.crop}"
         counts = {"--batch-size": (self.batch_size, 1), "--steps": (self.steps, 1), "--log-every": (self.log_every, 1),
-                  "--checkpoint-every": (self.checkpoint_every, 1), "--max-bad-steps": (self.max_bad_steps, 1),
+                  "--checkpoint-every": (self.checkpoint_every, 1), "--keep-checkpoints": (self.keep_checkpoints, 1),
+                  "--max-bad-steps": (self.max_bad_steps, 1),
                   "--val-every": (self.val_every, 0), "--workers": (self.workers, 0), "--seed": (self.seed, 0),
-                  "val_count": (self.val_count, 1), "--warmup": (self.warmup, 0)}  # fmt: skip
+                  "--val-count": (self.val_count, 1), "--warmup": (self.warmup, 0)}  # fmt: skip
         for option, (value, least) in counts.items():
             if value is not None and (not _is_int(value) or value < least):
                 return f"{option} must be a whole number ≥ {least}, got {value}"

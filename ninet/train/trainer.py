@@ -112,7 +112,7 @@ class Trainer:
         self.memory_format = memory_format(self.precision, self.device)
         try:  # the setup's collectives (run folder broadcast, DDP's parameter broadcast) can lose a peer too
             self.run, self.resume = RunDir.for_job(config, run_path, resume, self.dist)
-            self.store = CheckpointStore(self.run.path)
+            self.store = CheckpointStore(self.run.path, keep=config.keep_checkpoints)
             self._committed: int | None = None  # the newest step this process checkpointed (or resumed from)
             self._build()  # everything is validated before the run folder is created or changed
             self.run.open()

@@ -32,7 +32,7 @@ def test_adapt_trains_on_proxies_with_synthetic_pairs_mixed_in(tmp_path, capsys,
     args = ["adapt", "--from", str(tiny_checkpoint), "--data", f"proxy:{tmp_path / 'proxies'}", "--mix", "synth:4@64x128@0.5",
             "--steps", "2", "--crop", "64x128", "--precision", "fp32", "--device", "cpu", "--val-every", "0",
             "--val", "synth:2@64x128@val", "--loss", "smoothness=0.2", "--augment", "vertical_shift=1",
-            "--set", "correlation_norm=domain", "--freeze-bn", "--warmup", "3", "--out", str(out), "--name", "a"]  # fmt: skip
+            "--set", "correlation_norm=domain", "--freeze-bn", "--warmup", "3", "--val-count", "1", "--out", str(out), "--name", "a"]  # fmt: skip
     assert main(args) == 0, capsys.readouterr().err
     saved = json.loads((out / "a" / "config.json").read_text())["train"]
     assert saved["mix"] == "synth:4@64x128" and saved["mix_fraction"] == 0.5
@@ -46,6 +46,8 @@ def test_adapt_trains_on_proxies_with_synthetic_pairs_mixed_in(tmp_path, capsys,
     assert saved["milestones"] == [0.5, 0.75, 0.9]  # adapt's fine-tuning schedule, not the paper's early drops
     rows = [json.loads(line) for line in (out / "a" / "metrics.jsonl").read_text().splitlines()]
     assert "photometric" in rows[0] and "smoothness" in rows[0]
+    val = [r for r in rows if r.get("split") == "val"]  # --val-count 1: one of the two 64×128 val pairs is scored
+    assert saved["val_count"] == 1 and val and all(0 < r["pixels"] <= 64 * 128 for r in val)
     assert (out / "a" / "best.safetensors").is_file()
 
 

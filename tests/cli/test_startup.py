@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pkgutil
 import resource
 import statistics
 import subprocess
@@ -9,9 +10,11 @@ import sys
 
 import pytest
 
+import ninet_cli
+
 HEAVY = ("torch", "cv2", "open3d", "numpy")
-COMMANDS = ["ablate", "bench", "data", "demo", "eval", "export", "finetune", "infer", "info", "main",
-            "pointcloud", "pseudo_normals", "synth", "train", "variants"]  # fmt: skip
+#: every command module of the CLI (and main), found, so a new command is checked too
+COMMANDS = sorted(m.name for m in pkgutil.iter_modules(ninet_cli.__path__) if not m.name.startswith("_"))
 
 
 def _loaded_after(statement: str) -> list[str]:

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from ninet.checkpoint import read_metadata, read_tensors
-from ninet.errors import CheckpointError
+from ninet.errors import CheckpointError, ConfigError
 from ninet.train import TrainConfig, Trainer
 from ninet.train.manifest import MANIFEST, CheckpointStore
 from ninet.train.run_dir import LAST, STATE
@@ -140,3 +140,16 @@ def test_after_a_fallback_the_damaged_step_leaves_the_manifest(tmp_path):
     assert [e["step"] for e in json.loads((tmp_path / MANIFEST).read_text())["checkpoints"]] == [4, 3]
     store.commit(2, _write("weights 2b"), _write("state 2b"))  # a run resumed further back: newer steps are history
     assert [e["step"] for e in json.loads((tmp_path / MANIFEST).read_text())["checkpoints"]] == [2]
+
+
+def test_keep_checkpoints_keeps_the_newest_steps_for_averaging(tmp_path):
+    result = Trainer(tiny(tmp_path / "a", steps=4, checkpoint_every=1, keep_checkpoints=3)).fit()
+    folder = result.run_dir / "checkpoints"
+    assert sorted(p.name for p in folder.glob("step-*.safetensors") if ".train." not in p.name) == [
+        f"step-{s:08d}.safetensors" for s in (2, 3, 4)
+    ]
+    manifest = json.loads((result.run_dir / MANIFEST).read_text())
+    assert [e["step"] for e in manifest["checkpoints"]] == [4, 3, 2]
+    assert TrainConfig.load(result.run_dir / "config.json").keep_checkpoints == 3  # a resume keeps keeping 3
+    with pytest.raises(ConfigError, match="--keep-checkpoints must be a whole number ≥ 1"):
+        TrainConfig(keep_checkpoints=0)
