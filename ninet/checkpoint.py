@@ -175,14 +175,15 @@ def export_checkpoint(source: str | Path, target: str | Path, dtype: torch.dtype
 def average_checkpoints(sources: list[str | Path], target: str | Path, **info: Any) -> Path:
     """Write the uniform average of several checkpoints of one model (weight averaging, Izmailov et al. 2018).
 
-    Every floating-point tensor is the mean of the sources' (accumulated in float64, stored in the first
-    source's dtype), BatchNorm running statistics included; integer tensors (BatchNorm's batch counters)
+    Every floating-point tensor is the mean of the sources' (accumulated in float64, stored in the widest
+    of their dtypes: an fp16 export averaged with training checkpoints comes out float32), BatchNorm
+    running statistics included; integer tensors (BatchNorm's batch counters)
     are the last source's. The metadata is the last source's, with its metrics dropped (they described
     that source) and ``averaged_from`` listing each source's path and step.
 
     Raises:
         CheckpointError: fewer than two sources, or sources whose configs or tensor names, shapes or
-            dtypes differ (naming the first that differs from the first source).
+            kinds (floating or integer) differ (naming the first that differs from the first source).
         DataError: ``target`` cannot be written, or is one of the sources (checked before anything is read).
     """
     from ninet.io.files import check_output_file
@@ -195,16 +196,23 @@ def average_checkpoints(sources: list[str | Path], target: str | Path, **info: A
     metas = [read_metadata(path) for path in sources]
     first, tensors = Path(sources[0]), read_tensors(sources[0])
     sums = {k: v.double() if v.is_floating_point() else v for k, v in tensors.items()}
+    dtypes = {k: v.dtype for k, v in tensors.items()}
     for path, meta in zip(sources[1:], metas[1:]):
         if meta["config"] != metas[0]["config"]:
             differ = sorted(k for k in {**meta["config"], **metas[0]["config"]} if meta["config"].get(k) != metas[0]["config"].get(k))
             raise CheckpointError(f"{path}: config differs from {first}'s ({', '.join(differ[:4])}); only one model's checkpoints average")
         other = read_tensors(path)
-        if {k: (v.shape, v.dtype) for k, v in other.items()} != {k: (v.shape, v.dtype) for k, v in tensors.items()}:
-            raise CheckpointError(f"{path}: tensor names, shapes or dtypes differ from {first}'s")
+        if {k: (v.shape, v.is_floating_point() or v.dtype) for k, v in other.items()} != {
+            k: (v.shape, v.is_floating_point() or v.dtype) for k, v in tensors.items()
+        }:
+            raise CheckpointError(f"{path}: tensor names, shapes or kinds differ from {first}'s")
         for key, value in other.items():
-            sums[key] = sums[key] + value.double() if value.is_floating_point() else value
-    averaged = {k: (v / len(sources)).to(tensors[k].dtype) if v.is_floating_point() else v for k, v in sums.items()}
+            if value.is_floating_point():
+                dtypes[key] = torch.promote_types(dtypes[key], value.dtype)
+                sums[key] = sums[key] + value.double()
+            else:
+                sums[key] = value
+    averaged = {k: (v / len(sources)).to(dtypes[k]) if v.is_floating_point() else v for k, v in sums.items()}
     meta = {
         **metas[-1],
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
@@ -212,5 +220,9 @@ def average_checkpoints(sources: list[str | Path], target: str | Path, **info: A
         "averaged_from": [{"path": str(path), "step": meta.get("step")} for path, meta in zip(sources, metas)],
         **info,
     }
+    meta.pop("stored_dtype", None)
+    stored = {dtype for dtype in dtypes.values() if dtype.is_floating_point and dtype != torch.float32}
+    if stored:  # every source exported at a lower precision (export_checkpoint): say so, as it does
+        meta["stored_dtype"] = str(max(stored, key=lambda d: torch.finfo(d).bits)).replace("torch.", "")
     atomic_write(target, lambda tmp: save_file(averaged, str(tmp), metadata={METADATA_KEY: json.dumps(meta)}))
     return target

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 import ninet
-from ninet.checkpoint import average_checkpoints, load_weights, read_tensors
+from ninet.checkpoint import average_checkpoints, export_checkpoint, load_weights, read_metadata, read_tensors
 from ninet.errors import CheckpointError, DataError
 from ninet.train.state import load_training_state, save_training_state
 
@@ -189,3 +189,18 @@ def test_average_refuses_mixed_models_and_overwriting_a_source(tmp_path):
     with pytest.raises(DataError, match=r"a\.safetensors: is one of the checkpoints"):
         average_checkpoints([a, c], tmp_path / "." / "a.safetensors")
     assert a.read_bytes() == before and not (tmp_path / "mean.safetensors").exists()
+
+
+def test_average_of_an_fp16_export_and_a_training_checkpoint_is_float32(tmp_path):
+    a = ninet.save_checkpoint(tmp_path / "a.safetensors", _perturbed(1))
+    half = export_checkpoint(a, tmp_path / "a16.safetensors")  # the bundled default is stored like this
+    b = ninet.save_checkpoint(tmp_path / "b.safetensors", _perturbed(2))
+    average_checkpoints([half, b], tmp_path / "mean.safetensors")
+    mean, h, f = (read_tensors(p) for p in (tmp_path / "mean.safetensors", half, b))
+    key = next(k for k, v in h.items() if v.is_floating_point() and v.numel() > 1)
+    assert h[key].dtype == torch.float16 and mean[key].dtype == torch.float32
+    assert torch.allclose(mean[key].double(), (h[key].double() + f[key].double()) / 2, atol=1e-6)
+    assert "stored_dtype" not in ninet.load_checkpoint(tmp_path / "mean.safetensors")[1]
+    average_checkpoints([half, half], tmp_path / "both16.safetensors")  # all fp16: stays fp16, and says so
+    assert read_tensors(tmp_path / "both16.safetensors")[key].dtype == torch.float16
+    assert read_metadata(tmp_path / "both16.safetensors")["stored_dtype"] == "float16"
