@@ -51,7 +51,15 @@ TRIALS: dict[str, tuple[str, list[str], str]] = {
                    ["--loss", "smooth_l1_beta=0.25"], ""),
     "photometric-3": ("photometric weight 3 instead of 1: more of the dense, sub-pixel warp signal",
                       ["--loss", "photometric=3"], ""),
+    "mix-0.1": ("10 % synthetic pairs in each epoch instead of 30 %: more of the real proxies", [], ""),
+    "mix-0.6": ("60 % synthetic pairs in each epoch instead of 30 %: more exact ground truth", [], ""),
+    "mix-0.1-seed1": ("mix-0.1 again with seed 1 (is its gain past the noise floor?)", ["--seed", "1"], ""),
+    "combined": ("lr 5e-5, blur on 30 % of the views and 10 % synthetic pairs: the three gains together",
+                 ["--lr", "5e-5", "--augment", "blur=0.3"], ""),
 }
+#: the share of synthetic pairs in each epoch (``--mix synth…@FRACTION``): :data:`MIX_FRACTION` unless a trial changes it
+MIX_FRACTION = 0.3
+TRIAL_MIX = {"mix-0.1": 0.1, "mix-0.6": 0.6, "mix-0.1-seed1": 0.1, "combined": 0.1}
 
 #: label → spec (under ``--fixtures``) of the validation sets every trial is scored on
 VALIDATION = {"middlebury2005_2006": "middlebury:{}/middlebury2005_2006", "drivingstereo": "drivingstereo:{}/drivingstereo"}
@@ -64,7 +72,7 @@ def adapt_args(args: argparse.Namespace, name: str) -> list[str]:
     seed = [] if "--seed" in extra else ["--seed", str(args.seed)]
     return [
         "ninet", "adapt", "--from", str(args.from_), "--data", f"proxy:{args.proxies}",
-        "--mix", f"synth@textures={fixtures / 'textures'}{synth_options}@0.3",
+        "--mix", f"synth@textures={fixtures / 'textures'}{synth_options}@{TRIAL_MIX.get(name, MIX_FRACTION)}",
         "--val", f"middlebury:{fixtures / 'middlebury2005_2006'}", "--val", f"drivingstereo:{fixtures / 'drivingstereo'}",
         "--steps", str(args.steps), "--val-every", str(args.val_every), "--checkpoint-every", str(args.steps),
         "--precision", args.precision, *seed, "--out", str(args.out), "--name", name, *extra,

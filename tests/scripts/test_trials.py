@@ -86,7 +86,9 @@ def test_every_trial_is_one_adapt_command(trials, tmp_path):
     for name in trials.TRIALS:
         command = trials.adapt_args(args, name)
         assert command[:2] == ["ninet", "adapt"] and command[command.index("--name") + 1] == name
-        assert command[command.index("--steps") + 1] == "100" and command[command.index("--mix") + 1].endswith("@0.3")
+        assert command[command.index("--steps") + 1] == "100" and command[command.index("--mix") + 1].endswith(
+            "@0.6" if name == "mix-0.6" else "@0.1" if name in ("mix-0.1", "mix-0.1-seed1", "combined") else "@0.3"
+        )
     seed1 = trials.adapt_args(args, "baseline-seed1")
     assert seed1.count("--seed") == 1 and seed1[seed1.index("--seed") + 1] == "1"
     floor = trials.adapt_args(args, "ndp-floor")
