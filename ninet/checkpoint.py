@@ -55,7 +55,11 @@ def save_checkpoint(path: str | Path, model: torch.nn.Module, metrics: dict[str,
         **info,
     }
     tensors = {k: v.detach().to("cpu").contiguous() for k, v in model.state_dict().items()}
-    path = Path(path)
+    return _write(Path(path), tensors, meta)
+
+
+def _write(path: Path, tensors: dict[str, torch.Tensor], meta: dict[str, Any]) -> Path:
+    """The one writer of the format: ``tensors`` with ``meta`` as JSON under :data:`METADATA_KEY`, atomically."""
     atomic_write(path, lambda tmp: save_file(tensors, str(tmp), metadata={METADATA_KEY: json.dumps(meta)}))
     return path
 
@@ -167,9 +171,7 @@ def export_checkpoint(source: str | Path, target: str | Path, dtype: torch.dtype
     meta = read_metadata(source)
     tensors = {k: (v.to(dtype) if v.is_floating_point() else v) for k, v in read_tensors(source).items()}
     meta = {**meta, **info, "stored_dtype": str(dtype).replace("torch.", "")}
-    target = Path(target)
-    atomic_write(target, lambda tmp: save_file(tensors, str(tmp), metadata={METADATA_KEY: json.dumps(meta)}))
-    return target
+    return _write(Path(target), tensors, meta)
 
 
 def average_checkpoints(sources: list[str | Path], target: str | Path, **info: Any) -> Path:
@@ -224,5 +226,4 @@ def average_checkpoints(sources: list[str | Path], target: str | Path, **info: A
     stored = {dtype for dtype in dtypes.values() if dtype.is_floating_point and dtype != torch.float32}
     if stored:  # every source exported at a lower precision (export_checkpoint): say so, as it does
         meta["stored_dtype"] = str(max(stored, key=lambda d: torch.finfo(d).bits)).replace("torch.", "")
-    atomic_write(target, lambda tmp: save_file(averaged, str(tmp), metadata={METADATA_KEY: json.dumps(meta)}))
-    return target
+    return _write(target, averaged, meta)
