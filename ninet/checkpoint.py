@@ -108,14 +108,44 @@ def read_tensors(path: str | Path, device: str | torch.device = "cpu") -> dict[s
     return open_safetensors(path, device=device)[1]
 
 
-def load_weights(model: torch.nn.Module, path: str | Path, device: str | torch.device = "cpu") -> None:
+#: config fields whose increase only adds input channels to existing layers (``grow`` in :func:`load_weights`)
+GROWING_FIELDS = ("local_cost_radius",)
+
+
+def grows(stored: NINetConfig, target: NINetConfig) -> bool:
+    """Whether a model of config ``target`` is ``stored``'s with inputs added (a :data:`GROWING_FIELDS` field larger)."""
+    return any(getattr(target, key) > getattr(stored, key) for key in GROWING_FIELDS)
+
+
+def grow_tensor(stored: torch.Tensor, shape: torch.Size) -> torch.Tensor | None:
+    """``stored`` in the leading slice of a zero tensor of ``shape``: a layer whose inputs (dim 1) or
+    outputs (dim 0) were appended starts with the new ones at zero, so it computes what it did.
+    None where ``shape`` is not ``stored``'s with only dims 0 and 1 enlarged."""
+    if stored.dim() != len(shape) or stored.shape[2:] != shape[2:] or any(a > b for a, b in zip(stored.shape[:2], shape[:2])):
+        return None
+    grown = stored.new_zeros(shape)
+    grown[tuple(slice(0, n) for n in stored.shape)] = stored
+    return grown
+
+
+def load_weights(model: torch.nn.Module, path: str | Path, device: str | torch.device = "cpu", grow: bool = False) -> None:
     """Load ``path``'s weights into ``model`` strictly.
+
+    Args:
+        grow: a tensor the model has widened (:func:`grow_tensor`: more input or output channels) loads
+            into its leading channels, the rest zero; for a model built with a :data:`GROWING_FIELDS`
+            field larger than the checkpoint's (:func:`grows`).
 
     Raises:
         CheckpointError: naming missing, unexpected and shape-mismatched keys.
     """
     tensors = read_tensors(path, device)
     expected = model.state_dict()
+    if grow:
+        for key in set(expected) & set(tensors):
+            if expected[key].shape != tensors[key].shape:
+                grown = grow_tensor(tensors[key], expected[key].shape)
+                tensors[key] = grown if grown is not None else tensors[key]
     missing = sorted(set(expected) - set(tensors))
     unexpected = sorted(set(tensors) - set(expected))
     mismatched = sorted(k for k in set(expected) & set(tensors) if expected[k].shape != tensors[k].shape)

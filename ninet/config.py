@@ -33,6 +33,7 @@ PROPAGATIONS = ("none", "local", "nonlocal")
 MAX_DISP_LIMIT = 2048
 MAX_PROPAGATION_ITERATIONS = 64
 MAX_DYNAMIC_KERNEL = 31
+MAX_LOCAL_COST_RADIUS = 16
 AFFINITY_NORMALISATIONS = ("paper", "nlspn")
 ATTENTION_MAPS = ("spatial", "channel")
 #: what the 1/8 correlation reads: the encoder's features as they are, or domain-normalised (DSMNet)
@@ -108,6 +109,10 @@ class NINetConfig:
     #: Scharr ÷ 32, a true derivative [R]. Every conversion of the network's normals divides by
     #: :attr:`normal_gain`
     normal_gt_normalised_kernel: bool = False
+    #: r of the local cost window the residual stages read: the cosine match of the encoder features at
+    #: d/2^s + k, k = −r … r (:mod:`ninet.models.local_cost`), 2r + 1 channels appended to X; 0 = none,
+    #: the paper [R]. A checkpoint with a smaller r grows into the model (:func:`ninet.checkpoint.load_weights`)
+    local_cost_radius: int = 0
 
     def __post_init__(self) -> None:
         if self.propagation not in PROPAGATIONS:
@@ -133,6 +138,8 @@ class NINetConfig:
             raise ConfigError(
                 f"dynamic_kernel must be an odd positive integer up to {MAX_DYNAMIC_KERNEL}, got {self.dynamic_kernel}"
             )
+        if not 0 <= self.local_cost_radius <= MAX_LOCAL_COST_RADIUS:
+            raise ConfigError(f"local_cost_radius must be in 0…{MAX_LOCAL_COST_RADIUS}, got {self.local_cost_radius}")
         for key in ("affinity_eps", "affinity_gamma"):
             if not 0.0 < getattr(self, key) < math.inf:
                 raise ConfigError(f"{key} must be a positive finite number, got {getattr(self, key)}")

@@ -11,7 +11,8 @@ from ninet.models.blocks import ResBlock, concat, downsample_image, scale_pixels
 from ninet.models.confidence import ConfidenceHead
 from ninet.models.correlation import Correlation, domain_normalise
 from ninet.models.dynamic_filter import DynamicLocalFilter
-from ninet.models.encoder import FeatureEncoder
+from ninet.models.encoder import FeatureEncoder, Features
+from ninet.models.local_cost import LocalCost
 from ninet.models.normal_net import NormalSubNet
 from ninet.models.output import StereoOutput
 from ninet.models.padding import InputPadder
@@ -43,8 +44,9 @@ class CostVolume(nn.Module):
         self.out_channels = levels + scaled(32, width) + (levels if self.squeezed is not None else 0)
         self.skip_channels = (c2, c1)
 
-    def forward(self, left: torch.Tensor, right: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Normalised padded images (B, 3, H, W) → volume (B, ·, H/8, W/8) and left skips at 1/4 and 1/2."""
+    def forward(self, left: torch.Tensor, right: torch.Tensor) -> tuple[torch.Tensor, Features, Features]:
+        """Normalised padded images (B, 3, H, W) → volume (B, ·, H/8, W/8) and both views' encoder features
+        (the left's conv2 and conv1 are the U-Net's skips at 1/4 and 1/2)."""
         fl, fr = self.encoder(left), self.encoder(right)
         fl3, fr3 = fl.conv3, fr.conv3
         if self.domain_norm:
@@ -52,7 +54,7 @@ class CostVolume(nn.Module):
         parts = [self.correlation(fl3, fr3), self.redirect(fl.conv3)]  # Eq. 1
         if self.squeezed is not None:
             parts.append(self.squeezed(fl.conv3, fr.conv3))
-        return torch.cat(parts, 1), fl.conv2, fl.conv1
+        return torch.cat(parts, 1), fl, fr
 
 
 class NINet(nn.Module):
@@ -110,6 +112,8 @@ class NINet(nn.Module):
                 }
             )
         query_ch = 10 + normal_ch  # [I_l, I_r, d/2^s, E_s (, n_s)]
+        self.local_cost = LocalCost(config.local_cost_radius) if config.local_cost_radius else None
+        cost_ch = self.local_cost.channels if self.local_cost is not None else 0
         self.residual = nn.ModuleDict(
             {
                 f"s{s}": ResidualStage(
@@ -121,6 +125,7 @@ class NINet(nn.Module):
                     config.dynamic_kernel,
                     spatial_attention=config.attention_map == "spatial",
                     deformable=config.deformable_hourglass,
+                    cost_ch=cost_ch,
                 )
                 for s in (2, 1, 0)
             }
@@ -187,13 +192,13 @@ class NINet(nn.Module):
         """
         left_pyr = [downsample_image(left, s) for s in range(4)]
         right_pyr = [downsample_image(right, s) for s in range(4)]
-        volume, skip2, skip1 = self.cost_volume(left, right)
-        features = dict(zip((3, 2, 1, 0), self.aggregation(volume, skip2, skip1, left)))
+        volume, fl, fr = self.cost_volume(left, right)
+        features = dict(zip((3, 2, 1, 0), self.aggregation(volume, fl.conv2, fl.conv1, left)))
 
         normals = None
         if self.normal_net is not None:
-            normal_volume = self.normal_volume(left, right) if self.normal_volume is not None else (volume, skip2, skip1)
-            normals = self.normal_net(*normal_volume, left_pyr, right_pyr)
+            n_volume, n_fl = (volume, fl) if self.normal_volume is None else self.normal_volume(left, right)[:2]
+            normals = self.normal_net(n_volume, n_fl.conv2, n_fl.conv1, left_pyr, right_pyr)
 
         disparity: dict[int, torch.Tensor] = {}
         confidence: dict[int, torch.Tensor] = {}
@@ -212,7 +217,8 @@ class NINet(nn.Module):
             if s <= 2:
                 error = warped_error(il, ir, d, s)
                 query = concat([il, ir, scale_pixels(d, s), error, *normal])
-                d = residual_update(d, self.residual[f"s{s}"](query, features[s]), s)
+                cost = self.local_cost(fl, fr, d, s) if self.local_cost is not None else None
+                d = residual_update(d, self.residual[f"s{s}"](query, features[s], cost), s)
             disparity[s] = d
         return (
             [disparity[s] for s in range(4)],

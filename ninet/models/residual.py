@@ -67,7 +67,7 @@ class ResidualHourglass(nn.Module):
 
 
 class ResidualStage(nn.Module):
-    """Residual_s(Q, F_s) with X = [Q, F_s]: optional attention (Eq. 7), optional dynamic filter (Eq. 8), hourglass.
+    """Residual_s(Q, F_s) with X = [Q, F_s (, C_s)]: optional attention (Eq. 7), optional dynamic filter (Eq. 8), hourglass.
 
     Args:
         query_ch: channels of Q = [I_l, I_r, d/2^s, E_s (, n_s)].
@@ -76,6 +76,7 @@ class ResidualStage(nn.Module):
         attention, dynamic_filtering: Table 1's flags. kernel: k of Eq. 8.
         spatial_attention: one Eq. 7 map for all channels (else one per channel).
         deformable: DCNv2 layers in the hourglass (else plain 3×3 convs).
+        cost_ch: channels of the local cost window C_s appended to X (:mod:`ninet.models.local_cost`; 0: none).
     """
 
     def __init__(
@@ -88,17 +89,19 @@ class ResidualStage(nn.Module):
         kernel: int = 3,
         spatial_attention: bool = True,
         deformable: bool = True,
+        cost_ch: int = 0,
     ):
         super().__init__()
-        x_ch = query_ch + feature_ch
+        x_ch = query_ch + feature_ch + cost_ch
         hidden = scaled(32, width)
         self.attention = ErrorAttention(query_ch, x_ch, hidden, spatial_attention) if attention else None
         self.filter = DynamicLocalFilter(query_ch, hidden, kernel) if dynamic_filtering else None
         self.hourglass = ResidualHourglass(x_ch, width, deformable)
 
-    def forward(self, query: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
-        """Residual R_s (B, 1, H_s, W_s) in scale-s pixels, for :func:`residual_update`."""
-        x = concat([query, features])
+    def forward(self, query: torch.Tensor, features: torch.Tensor, cost: torch.Tensor | None = None) -> torch.Tensor:
+        """Residual R_s (B, 1, H_s, W_s) in scale-s pixels, for :func:`residual_update`; ``cost`` C_s is
+        given exactly when the stage was built with ``cost_ch``."""
+        x = concat([query, features, *([cost] if cost is not None else [])])
         if self.attention is not None:
             x = self.attention(query, x)  # Eq. 7
         if self.filter is not None:

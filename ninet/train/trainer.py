@@ -13,7 +13,7 @@ from typing import Any
 import torch
 from torch.utils.data import DataLoader
 
-from ninet.checkpoint import load_weights, save_checkpoint
+from ninet.checkpoint import grows, load_weights, read_config, save_checkpoint
 from ninet.data.sample import collate
 from ninet.errors import CheckpointError, ConfigError, DataError, DistributedError
 from ninet.geometry import rescale_normals
@@ -130,8 +130,8 @@ class Trainer:
             configure_cpu(torch.get_num_threads())  # keep the caller's (or torchrun's) thread count; tune malloc
         torch.manual_seed(c.seed)
         model = create_model(c.model)
-        if c.init_checkpoint:
-            load_weights(model, c.init_checkpoint)
+        if c.init_checkpoint:  # a model with inputs added (e.g. --set local_cost_radius=3) grows from its checkpoint
+            load_weights(model, c.init_checkpoint, grow=grows(read_config(c.init_checkpoint), c.model))
         if c.reinit:
             from ninet.train.reinit import reinitialise
 

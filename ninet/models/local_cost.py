@@ -1,0 +1,77 @@
+"""A local cost window around the current disparity, an input of the residual stages [R].
+
+The paper's residual stages see the match at the current disparity only through the warped colour
+error E_s (§0): one photometric number per channel, no view of the alternatives. A residual then has to
+guess which way and how far to move. This module gives each stage the matching cost of the learnt
+encoder features at the 2r + 1 disparities d/2^s + k, k = −r … r, around the current estimate (RAFT's
+lookup around the current flow, on a 1-D window). It has no weights; the stage's first layers read it
+as extra input channels, zero-initialised when a checkpoint without them is grown
+(:func:`ninet.checkpoint.load_weights`), so a grown model starts as its checkpoint.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from ninet.models.blocks import scale_pixels, upsample2
+from ninet.models.encoder import Features
+from ninet.models.warp import full_precision, warp_right_to_left
+from ninet.shapes import check_shapes
+
+
+def local_correlation(left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor, radius: int) -> torch.Tensor:
+    """C(k, x, y) = ⟨f̂_l(x, y), f̂_r(x − d(x, y) − k, y)⟩ for k = −r … r, f̂ the features at unit length.
+
+    Cosine similarities in [−1, 1]: the right features are sampled bilinearly (border padding, as every
+    warp here) at the current disparity shifted by each whole offset k.
+
+    Args:
+        left, right: (B, C, H, W) features of the two views at one scale.
+        disparity: (B, 1, H, W) current disparity in the pixels of this scale; not differentiated
+            through (the window is read at the estimate, as RAFT's lookup).
+        radius: r, the window holds 2r + 1 offsets.
+
+    Returns:
+        (B, 2r + 1, H, W), channel j the offset k = j − r.
+    """
+    check_shapes(left=(left, "B C H W"), right=(right, "B C H W"), disparity=(disparity, "B 1 H W"))
+    k = 2 * radius + 1  # the only size named: a traced (ONNX) graph follows any B, H and W
+    left_unit = nn.functional.normalize(full_precision(left), dim=1)
+    right_unit = nn.functional.normalize(full_precision(right), dim=1)
+    offsets = torch.arange(-radius, radius + 1, dtype=torch.float32, device=disparity.device).view(1, k, 1, 1, 1)
+    shifted = (full_precision(disparity).detach().unsqueeze(1) + offsets).flatten(0, 1)  # (B·K, 1, H, W)
+    repeated = right_unit.unsqueeze(1).expand(-1, k, -1, -1, -1).flatten(0, 1)  # (B·K, C, H, W)
+    warped = warp_right_to_left(repeated, shifted).unflatten(0, (-1, k))  # (B, K, C, H, W)
+    return (left_unit.unsqueeze(1) * warped).sum(2)
+
+
+class LocalCost(nn.Module):
+    """The cost window of every residual scale s = 2, 1, 0 from the encoder's features of both views.
+
+    Scale 2 reads the 1/4 features (conv2), scale 1 the 1/2 features (conv1), scale 0 the 1/2 features
+    upsampled ×2 (the encoder has no full-resolution layer).
+
+    Args:
+        radius: r; each scale's window has 2r + 1 channels.
+    """
+
+    def __init__(self, radius: int):
+        super().__init__()
+        self.radius = radius
+
+    @property
+    def channels(self) -> int:
+        return 2 * self.radius + 1
+
+    def forward(self, left: Features, right: Features, disparity: torch.Tensor, scale: int) -> torch.Tensor:
+        """(B, 2r + 1, H_s, W_s) at scale ``scale`` for a disparity (B, 1, H_s, W_s) in full-resolution pixels."""
+        if scale == 2:
+            fl, fr = left.conv2, right.conv2
+        elif scale == 1:
+            fl, fr = left.conv1, right.conv1
+        elif scale == 0:
+            fl, fr = upsample2(left.conv1), upsample2(right.conv1)
+        else:
+            raise ValueError(f"the local cost exists at scales 0, 1 and 2, not {scale}")
+        return local_correlation(fl, fr, scale_pixels(disparity, scale), self.radius)
