@@ -145,7 +145,8 @@ def load_weights(model: torch.nn.Module, path: str | Path, device: str | torch.d
         for key in set(expected) & set(tensors):
             if expected[key].shape != tensors[key].shape:
                 grown = grow_tensor(tensors[key], expected[key].shape)
-                tensors[key] = grown if grown is not None else tensors[key]
+                if grown is not None:  # any other mismatch is named below
+                    tensors[key] = grown
     missing = sorted(set(expected) - set(tensors))
     unexpected = sorted(set(tensors) - set(expected))
     mismatched = sorted(k for k in set(expected) & set(tensors) if expected[k].shape != tensors[k].shape)
