@@ -113,8 +113,19 @@ GROWING_FIELDS = ("local_cost_radius",)
 
 
 def grows(stored: NINetConfig, target: NINetConfig) -> bool:
-    """Whether a model of config ``target`` is ``stored``'s with inputs added (a :data:`GROWING_FIELDS` field larger)."""
-    return any(getattr(target, key) > getattr(stored, key) for key in GROWING_FIELDS)
+    """Whether a model of config ``target`` is ``stored``'s with inputs added (a :data:`GROWING_FIELDS` field larger).
+
+    Raises:
+        ConfigError: a field growing from a non-zero value. The window's channels are laid out around
+            its centre (k = −r … r), so r = 3's weights would land on k = −6 … 0 of r = 6: only a
+            block appended whole (from 0) leaves the grown model computing what it did.
+    """
+    larger = [key for key in GROWING_FIELDS if getattr(target, key) > getattr(stored, key)]
+    for key in larger:
+        if getattr(stored, key):
+            raise ConfigError(f"{key}: a checkpoint grows only from 0, this one has {getattr(stored, key)} (asked for "
+                              f"{getattr(target, key)}); keep {getattr(stored, key)} or train from a checkpoint without it")  # fmt: skip
+    return bool(larger)
 
 
 def grow_tensor(stored: torch.Tensor, shape: torch.Size) -> torch.Tensor | None:

@@ -12,8 +12,13 @@ from typing import Any
 
 import numpy as np
 
-DEMO_SEED = 2026
+#: the first seed from 2026 on whose left view is at most DEMO_MAX_LOW_TEXTURE low texture (seed 2026
+#: was 94 %: a pair no matcher can solve, SGBM included); a criterion on the image, not on any score
+DEMO_SEED = 2027
 DEMO_SIZE = (320, 640)
+#: bound on the share of low-texture pixels (:func:`ninet.eval.breakdown.low_texture`) of the demo's
+#: left view; the median Middlebury 2005/2006 view is 34 %
+DEMO_MAX_LOW_TEXTURE = 0.4
 #: the demo's virtual camera: focal length (px) and baseline (m)
 DEMO_FOCAL, DEMO_BASELINE = 512.0, 0.2
 

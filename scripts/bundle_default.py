@@ -30,6 +30,7 @@ def main() -> None:
     parser.add_argument("--lineage", default="", help="what the run started from, in words")
     parser.add_argument("--checkpoint", type=Path, help="bundle this checkpoint (e.g. an average) instead of RUN/best.safetensors")
     parser.add_argument("--score", type=Path, help="with --checkpoint: its validation score (scripts/trials.py JSON)")
+    parser.add_argument("--machine", default="the 2-core development VM (Intel Xeon, AVX-512, no AMX)", help="what the run ran on, in words")
     args = parser.parse_args()
     if (args.checkpoint is None) != (args.score is None):
         parser.error("--checkpoint and --score go together")
@@ -66,7 +67,7 @@ def main() -> None:
         f"- **Schedule**: step {meta['step']} of {config['total_steps']}, chosen by the lowest mean validation {select}, batch"
         f" {train['batch_size']}, crop {train['crop'][0]}×{train['crop'][1]}, Adam lr {train['lr']:g}, ×{', ×'.join(f'{f:g}' for f in train['lr_factors'])}"
         f" from {', '.join(f'{m:g}' for m in train['milestones'])} of the run, {config['precision']} on {config['device']}.",
-        f"- **Wall time**: {wall / 60:.0f} min on the 2-core development VM (Intel Xeon, AVX-512, no AMX), {time.strftime('%Y-%m-%d')}.",
+        f"- **Wall time**: {wall / 60:.0f} min on {args.machine}, {time.strftime('%Y-%m-%d')}.",
         f"- **Validation during training** ({', '.join(train['val']) or 'held-out synthetic scenes'}; at most"
         f" {train['val_count']} pairs each): mean EPE {best['epe']:.2f} px, bad-2 {best['bad2']:.1f} %"
         + (f", bad-3 {best['bad3']:.1f} %" if "bad3" in best else "")

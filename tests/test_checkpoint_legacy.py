@@ -38,9 +38,11 @@ def test_the_bundled_header_predates_the_new_fields_and_resolves_to_the_old_beha
     assert config.normal_gt_normalised_kernel and config.normal_gain == 1.0
 
 
-def test_the_bundled_checkpoint_gives_bit_identical_outputs(monkeypatch):
+def test_the_bundled_checkpoint_gives_the_recorded_outputs(monkeypatch):
     """On the reference PyTorch ops the reference was recorded with (the fused C++ kernels agree with
-    them up to rounding only, see ninet.models.kernels)."""
+    them up to rounding only, see ninet.models.kernels). Bit-identical on the recording machine's
+    instruction set (AVX-512); oneDNN picks other kernels elsewhere (an AVX2 EPYC differs by up to
+    3e-4 px in d0 of 34 px), so the bound is rounding: a changed behaviour moves pixels by whole px."""
     monkeypatch.setenv("NINET_KERNELS", "0")
     model, _ = load_checkpoint(BUNDLED)  # strict: a missing or unexpected key raises
     with torch.no_grad():
@@ -51,7 +53,7 @@ def test_the_bundled_checkpoint_gives_bit_identical_outputs(monkeypatch):
     got |= {f"c{s}": c for s, c in enumerate(out.confidence_pyramid)}
     assert set(got) == set(reference.files)
     for key, value in got.items():
-        assert np.array_equal(value.numpy(), reference[key]), key
+        np.testing.assert_allclose(value.numpy(), reference[key], rtol=1e-5, atol=2e-3, err_msg=key)
     monkeypatch.setenv("NINET_KERNELS", "1")  # the fused kernels: the same up to rounding
     with torch.no_grad():
         fused = model(*_pair())

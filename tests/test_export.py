@@ -46,6 +46,16 @@ def predictors(exported):
     return OnnxPredictor(exported[0], threads=2), NetworkPredictor.from_checkpoint(None, device="cpu", precision="fp32")
 
 
+@pytest.fixture
+def reference_ops(monkeypatch):
+    """PyTorch on its reference ops, the graph the ONNX file holds. The fused CPU kernels agree with
+    them up to rounding (tests/models/test_kernels.py), but the bundled model keeps the literal Eq. 5
+    floor, max(1e-6, Σ|a c|): where the confidences are near 0 (the left border band) ã is a ratio of two
+    sums near 1e-6, and the summation order's rounding moves v10's disparity there by up to 1.5 px
+    (67 of 81,920 pixels of the FlyingThings3D crop; the reference ops: 3e-4 px)."""
+    monkeypatch.setenv("NINET_KERNELS", "0")
+
+
 def _crop(fixtures, pattern, views, y, x, h, w):
     return [io.read_image(fixtures / pattern.format(v))[y : y + h, x : x + w] for v in views]
 
@@ -54,7 +64,7 @@ def _assert_close(onnx_prediction, torch_prediction, shape):
     assert onnx_prediction.disparity.shape == shape and onnx_prediction.disparity.dtype == np.float32
     assert np.abs(onnx_prediction.disparity - torch_prediction.disparity).max() <= 1e-3
     assert onnx_prediction.normals.shape == (*shape, 3) and onnx_prediction.confidence.shape == shape
-    np.testing.assert_allclose(onnx_prediction.normals, torch_prediction.normals, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(onnx_prediction.normals, torch_prediction.normals, rtol=0, atol=1e-4)  # unit vectors: 0.006°
     np.testing.assert_allclose(onnx_prediction.confidence, torch_prediction.confidence, rtol=0, atol=1e-5)
 
 
@@ -76,12 +86,12 @@ def test_cli_export_checks_and_stores_metadata(exported):
     assert not list(path.parent.glob(".*.tmp"))
 
 
-def test_matches_pytorch_on_a_flyingthings3d_crop(fixtures, predictors):
+def test_matches_pytorch_on_a_flyingthings3d_crop(fixtures, predictors, reference_ops):
     left, right = _crop(fixtures, FT3D, ("left", "right"), 100, 200, 256, 320)
     _assert_close(predictors[0].predict(left, right), predictors[1].predict(left, right), (256, 320))
 
 
-def test_one_file_any_size(fixtures, predictors):
+def test_one_file_any_size(fixtures, predictors, reference_ops):
     """A size that is not a multiple of 64 (150×230 → padded 192×256) through the same file, and a batch of 2."""
     left, right = _crop(fixtures, KITTI, (2, 3), 200, 500, 150, 230)
     _assert_close(predictors[0].predict(left, right), predictors[1].predict(left, right), (150, 230))
@@ -90,7 +100,7 @@ def test_one_file_any_size(fixtures, predictors):
     assert out["disparity"].shape == (2, 1, 64, 128) and out["normals"].shape == (2, 3, 64, 128)
 
 
-def test_infer_onnx_writes_what_infer_writes(tmp_path, fixtures, exported):
+def test_infer_onnx_writes_what_infer_writes(tmp_path, fixtures, exported, reference_ops):
     left, right = _crop(fixtures, KITTI, (2, 3), 200, 500, 150, 230)
     io.write_image(tmp_path / "l.png", left)
     io.write_image(tmp_path / "r.png", right)

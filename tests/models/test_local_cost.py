@@ -102,6 +102,8 @@ def test_a_grown_model_starts_as_its_checkpoint_and_reads_the_window(perturbed_c
     model, path = perturbed_checkpoint
     config = model.config.replace(local_cost_radius=2)
     assert grows(model.config, config) and not grows(config, model.config)
+    with pytest.raises(ConfigError, match="grows only from 0, this one has 2"):
+        grows(config, config.replace(local_cost_radius=3))  # r = 2's k = −2 … 2 would land on k = −3 … 1
     grown = ninet.create_model(config)
     with pytest.raises(CheckpointError, match="shape-mismatched"):
         load_weights(grown, path)  # without grow the new inputs are refused, naming the keys
@@ -111,8 +113,10 @@ def test_a_grown_model_starts_as_its_checkpoint_and_reads_the_window(perturbed_c
     left = torch.rand(1, 3, 64, 128)
     right = torch.roll(left, -4, dims=3)
     with torch.no_grad():
-        assert torch.equal(model(left, right).disparity, grown(left, right).disparity)
+        # the same up to rounding (a wider convolution may take another oneDNN kernel: bit-equal on
+        # AVX-512, not on AVX2)
+        torch.testing.assert_close(grown(left, right).disparity, model(left, right).disparity, rtol=1e-4, atol=1e-6)
         for s in ("s2", "s1", "s0"):  # the first layers' new input channels, given weights, change the output
             stage = grown.residual[s].hourglass
             stage.down1[0].weight[:, -5:].normal_(std=0.5)
-        assert not torch.equal(model(left, right).disparity, grown(left, right).disparity)
+        assert (model(left, right).disparity - grown(left, right).disparity).abs().max() > 1e-3

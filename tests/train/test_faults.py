@@ -335,7 +335,9 @@ def _plans(trial: int) -> list[tuple]:
 
 
 KINDS = ("state", "last", "manifest", "after", "twice", "early", "after")
-FAST_TRIALS = (0, 2, 3)  # one kill during a state write, one during a manifest write, one between checkpoints
+#: one kill during a state write, one between checkpoints (a kill with a step's files complete and its
+#: manifest not: test_sigkill_between_the_final_files_and_their_manifest_then_resume, and trial 2 in the soak)
+FAST_TRIALS = (0, 3)
 #: the slow test's trials: beside the fast three, a kill before the first checkpoint and again after the
 #: restart; NINET_SOAK=1: three of each kind, 21 trials (≈ 10 CPU-minutes)
 TRIALS = tuple(range(21)) if SOAK else (5,)
