@@ -111,7 +111,7 @@ class NINetConfig:
     normal_gt_normalised_kernel: bool = False
     #: r of the local cost window the residual stages read: the cosine match of the encoder features at
     #: d/2^s + k, k = −r … r (:mod:`ninet.models.local_cost`), 2r + 1 channels appended to X; 0 = none,
-    #: the paper [R]. A checkpoint with a smaller r grows into the model (:func:`ninet.checkpoint.load_weights`)
+    #: the paper [R]. A checkpoint without the window (r = 0) grows into the model (:func:`ninet.checkpoint.load_weights`)
     local_cost_radius: int = 0
 
     def __post_init__(self) -> None:

@@ -23,6 +23,14 @@ DEMO_MAX_LOW_TEXTURE = 0.4
 DEMO_FOCAL, DEMO_BASELINE = 512.0, 0.2
 
 
+def demo_scene(seed: int = DEMO_SEED) -> dict[str, np.ndarray]:
+    """The demo's synthetic scene (:func:`ninet.data.synth.scene.render_scene` at :data:`DEMO_SIZE`):
+    ``left``, ``right`` (H, W, 3) uint8 and ``disparity`` (H, W) px, exact."""
+    from ninet.data.synth.scene import SynthConfig, render_scene
+
+    return render_scene(seed, SynthConfig.for_size(*DEMO_SIZE))
+
+
 def run_demo(out: str | Path = "demo", checkpoint: str | Path | None = None, device: str = "auto",
              precision: str = "auto") -> dict[str, Any]:  # fmt: skip
     """Render the demo pair, infer, build and render the point cloud; returns paths, metrics and timings.
@@ -32,7 +40,6 @@ def run_demo(out: str | Path = "demo", checkpoint: str | Path | None = None, dev
             anything is written.
     """
     from ninet import io, viz
-    from ninet.data.synth.scene import SynthConfig, render_scene
     from ninet.geometry import Intrinsics
     from ninet.eval import summarize
     from ninet.io.prediction import write_prediction
@@ -50,7 +57,7 @@ def run_demo(out: str | Path = "demo", checkpoint: str | Path | None = None, dev
     timings["load_model_s"] = time.perf_counter() - start
 
     start = time.perf_counter()
-    scene = render_scene(DEMO_SEED, SynthConfig.for_size(*DEMO_SIZE))
+    scene = demo_scene()
     paths = {"left.png": io.write_image(out / "left.png", scene["left"]), "right.png": io.write_image(out / "right.png", scene["right"])}
     timings["render_pair_s"] = time.perf_counter() - start
     prediction = predictor.predict(scene["left"], scene["right"])

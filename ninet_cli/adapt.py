@@ -77,7 +77,7 @@ def adapt_command(
     warmup: WarmupOption = 0,
     set_: Annotated[Optional[list[str]], typer.Option("--set", help=(
         "A model option KEY=VALUE changed from the checkpoint's config (e.g. correlation_norm=domain); options that"
-        " reshape weights fail to load, except local_cost_radius=R, whose new inputs start at zero."
+        " reshape weights fail to load, except local_cost_radius=R from a checkpoint without it (new inputs start at zero)."
     ))] = None,  # fmt: skip
     precision: Precision = "auto",
     device: Device = "auto",

@@ -55,12 +55,11 @@ def test_the_library_refuses_before_writing(tmp_path):
 def test_the_demo_pair_is_textured_like_a_real_pair():
     # the criterion is the image's texture, never a network's score: a scene of flat surfaces is one
     # no matcher solves (seed 2026 was 94 % low texture; SGBM's EPE on it was 9.3 px)
-    from ninet.data.synth.scene import SynthConfig, render_scene
-    from ninet.demo import DEMO_MAX_LOW_TEXTURE, DEMO_SEED, DEMO_SIZE
+    from ninet.demo import DEMO_MAX_LOW_TEXTURE, DEMO_SEED, demo_scene
     from ninet.eval.breakdown import low_texture
 
     def share(seed):
-        left = render_scene(seed, SynthConfig.for_size(*DEMO_SIZE))["left"]
+        left = demo_scene(seed)["left"]
         return float(low_texture(torch.from_numpy(left).permute(2, 0, 1).float() / 255).float().mean())
 
     assert share(DEMO_SEED) <= DEMO_MAX_LOW_TEXTURE, "the generator changed: pick the first seed from 2026 on that passes"
