@@ -19,6 +19,7 @@ from ninet.train.config import SELECT_METRICS, TrainConfig
 from ninet_cli._util import Device, Precision
 from ninet_cli.train import (
     AugmentOption,
+    EmaOption,
     FreezeBnOption,
     KeepOption,
     ReinitOption,
@@ -74,6 +75,7 @@ def adapt_command(
     augment: AugmentOption = None,
     reinit: ReinitOption = None,
     freeze_bn: FreezeBnOption = False,
+    ema: EmaOption = 0.0,
     warmup: WarmupOption = 0,
     set_: Annotated[Optional[list[str]], typer.Option("--set", help=(
         "A model option KEY=VALUE changed from the checkpoint's config (e.g. correlation_norm=domain); options that"
@@ -112,7 +114,7 @@ def adapt_command(
         checkpoint_every=checkpoint_every, keep_checkpoints=keep_checkpoints, log_every=log_every, val_every=val_every, val_count=val_count, out=out, name=name,
         init_checkpoint=str(from_), loss={**ADAPT_LOSS, **parse_loss_weights(loss or [])},
         augment=parse_assignments(augment or [], "--augment"), reinit=tuple(reinit or ()), freeze_bn=freeze_bn,
-        warmup=warmup,
+        ema=ema, warmup=warmup,
     )  # fmt: skip
     warn_about_roles(config)
     return run_training(config)

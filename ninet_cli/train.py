@@ -21,7 +21,7 @@ DIVERGED_EXIT = 3
 _SCENEFLOW = PRESETS["sceneflow"]
 _METRIC_NAMES = {"bad1": "bad-1", "bad2": "bad-2", "bad3": "bad-3", "d1": "D1", "epe": "EPE"}
 _CROP = f"{TrainConfig.crop[0]}x{TrainConfig.crop[1]}"
-#: ``--augment``, ``--freeze-bn``, ``--warmup``, ``--val-count``, ``--keep-checkpoints`` and ``--reinit``, declared once for ``ninet train`` and ``ninet adapt``
+#: ``--augment``, ``--freeze-bn``, ``--ema``, ``--warmup``, ``--val-count``, ``--keep-checkpoints`` and ``--reinit``, declared once for ``ninet train`` and ``ninet adapt``
 AugmentOption = Annotated[Optional[list[str]], typer.Option("--augment", help=(
     "An augmentation KEY=VALUE (a field of ninet.data.augment.Augment: greyscale=0.1, blur=0.3, noise=3,"
     " jpeg=0.3, vertical_shift=1, scale=0.8:1.2, …; ranges as min:max); repeat for several."
@@ -38,6 +38,11 @@ ValCountOption = Annotated[int, typer.Option(help=(
 FreezeBnOption = Annotated[bool, typer.Option(help=(
     "Keep BatchNorm statistics fixed (the running mean and variance the checkpoint brought; batch-2 crops otherwise"
     " move them every step)."
+))]  # fmt: skip
+EmaOption = Annotated[float, typer.Option(help=(
+    "Decay β in [0, 1) of a moving average of the weights; validation, best.safetensors and the checkpoints hold"
+    " the average (0: off). β is ramped up from 0.1 and reached after about 9/(1 − β) steps (0.99: 891), from"
+    " where the average spans about the last 1/(1 − β) steps."
 ))]  # fmt: skip
 ReinitOption = Annotated[Optional[list[str]], typer.Option("--reinit", help=(
     "A part of the model to start afresh after --init/--from loads (e.g. confidence: every scale's confidence head);"
@@ -138,6 +143,7 @@ def train_command(
         help=f"'sceneflow': the paper's schedule (§4.3): {_SCENEFLOW['epochs']:g} epochs, the first 40 the normal branch alone.",
     )] = None,  # fmt: skip
     freeze_bn: FreezeBnOption = False,
+    ema: EmaOption = 0.0,
     warmup: WarmupOption = 0,
     checkpoint_every: Annotated[int, typer.Option(help="Steps between checkpoints.")] = 100,
     keep_checkpoints: KeepOption = TrainConfig.keep_checkpoints,
@@ -190,7 +196,7 @@ def train_command(
     config = TrainConfig.with_preset(
         preset, model=model, data=data, val=tuple(val or ()), select=select, epochs=epochs, steps=length, batch_size=explicit("batch_size", batch_size),
         crop=crop_hw, lr=explicit("lr", lr), precision=precision, device=device, workers=workers, seed=seed,
-        freeze_bn=freeze_bn, warmup=warmup, checkpoint_every=checkpoint_every, keep_checkpoints=keep_checkpoints, log_every=log_every, val_every=val_every, val_count=val_count, out=out,
+        freeze_bn=freeze_bn, ema=ema, warmup=warmup, checkpoint_every=checkpoint_every, keep_checkpoints=keep_checkpoints, log_every=log_every, val_every=val_every, val_count=val_count, out=out,
         name=name, init_checkpoint=str(init) if init is not None else None, milestones=parse_milestones(milestones),
         max_bad_steps=max_bad_steps, loss=parse_loss_weights(loss) if loss else None,
         augment=parse_assignments(augment, "--augment") if augment else None, reinit=tuple(reinit or ()),

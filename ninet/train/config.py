@@ -85,6 +85,9 @@ class TrainConfig:
     seed: int = 0
     #: keep BatchNorm layers in eval mode (small-batch fine-tuning, and exact multi-process equality)
     freeze_bn: bool = False
+    #: decay β of a moving average of the weights (:mod:`ninet.train.ema`); validation, best.safetensors and
+    #: the checkpoints' weights are the average, the training state keeps the weights being trained; 0: off
+    ema: float = 0.0
     log_every: int = 10
     #: validate every this many steps (besides each epoch end and the last step); 0: epoch ends only
     val_every: int = 0
@@ -161,6 +164,8 @@ class TrainConfig:
             return f"--milestones must be increasing fractions in (0, 1), got {','.join(map(str, m))}"
         if not all(_positive(f) for f in self.lr_factors):
             return f"lr_factors must be finite numbers > 0, got {self.lr_factors}"
+        if not (isinstance(self.ema, (int, float)) and not isinstance(self.ema, bool) and 0 <= self.ema < 1):
+            return f"--ema must be a number in [0, 1) (the average's decay; 0: off), got {self.ema}"
         if len(self.betas) != 2 or not all(math.isfinite(b) and 0 <= b < 1 for b in self.betas):
             return f"betas must be two numbers in [0, 1), got {self.betas}"
         return None

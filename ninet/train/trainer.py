@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import signal
 import threading
@@ -24,6 +25,7 @@ from ninet.runtime import autocast, memory_format, resolve_device, resolve_preci
 from ninet.train import distributed as dist_utils
 from ninet.train.config import TrainConfig
 from ninet.train.datasets import open_train_set, open_val_sets
+from ninet.train.ema import WeightAverage
 from ninet.train.events import Events, _Silent
 from ninet.train.guard import BufferSnapshot, batch_problem, gradients_finite
 from ninet.train.manifest import CheckpointStore
@@ -137,6 +139,7 @@ class Trainer:
 
             reinitialise(model, c.reinit)  # a resumed run then loads its own weights over these
         self.model = model.to(self.device, memory_format=self.memory_format)
+        self.average = WeightAverage(self.model, c.ema) if c.ema else None  # θ̄_0: the weights the run starts from
         self.train_set = open_train_set(c)
         self.val_sets = open_val_sets(c)
         self.sampler = ResumableSampler(len(self.train_set), c.batch_size, c.seed, self.dist.rank, self.dist.world)
@@ -174,6 +177,7 @@ class Trainer:
             "best_score": self.best_score,
             "last_val": self.last_val,
             "torch_rng": torch.get_rng_state(),
+            "ema": self.average.state_dict() if self.average is not None else None,
         }
 
     def _load_state(self) -> None:
@@ -186,6 +190,10 @@ class Trainer:
         if missing:
             raise CheckpointError(f"{checkpoint.state}: not a training state of this trainer (no {', '.join(missing)})")
         self.model.load_state_dict(state["model"])
+        if self.average is not None:
+            if not state.get("ema"):
+                raise CheckpointError(f"{checkpoint.state}: the run averages its weights (ema), but this state holds no average")
+            self.average.load_state_dict(state["ema"])
         self.optimizer.load_state_dict(state["optimizer"])
         if self.scaler is not None and state.get("scaler"):
             self.scaler.load_state_dict(state["scaler"])
@@ -204,6 +212,15 @@ class Trainer:
         """The run's settings for a checkpoint's metadata, less the model (the checkpoint's own ``config``)."""
         return {k: v for k, v in self.config.to_dict().items() if k != "model"}
 
+    def _averaged(self) -> contextlib.AbstractContextManager[torch.nn.Module]:
+        """A block where ``self.model`` holds what the run delivers: with ``--ema`` the average θ̄
+        (:mod:`ninet.train.ema`), else its own weights."""
+        return self.average.applied(self.model) if self.average is not None else contextlib.nullcontext(self.model)
+
+    def _save_weights(self, path: Path, metrics: dict[str, Any], **info: Any) -> Path:
+        with self._averaged() as model:
+            return save_checkpoint(path, model, metrics=metrics, **info)
+
     def _checkpoint(self) -> None:
         """Rank 0 writes (weights, training state, then the manifest: :class:`CheckpointStore`) between two barriers."""
         if self._committed == self.step:  # e.g. a stop requested right after a checkpoint step
@@ -214,8 +231,8 @@ class Trainer:
             info = {"step": self.step, "total_steps": self.schedule.total_steps, "train": self._train_metadata()}
             self.store.commit(
                 self.step,
-                lambda path: save_checkpoint(path, self.model, metrics=self.last_val or {}, **info),
-                lambda path: save_training_state(path, self._state()),
+                lambda path: self._save_weights(path, self.last_val or {}, **info),
+                lambda path: save_training_state(path, self._state()),  # the model's own weights, θ̄ apart
             )
         dist_utils.barrier(self.dist)
 
@@ -343,6 +360,8 @@ class Trainer:
             self.scaler.update()
         else:
             self.optimizer.step()
+        if self.average is not None:
+            self.average.update(self.model)
         self.bad_in_a_row = 0
         valid = batch.valid & (batch.disparity < c.model.max_disp)
         loss = float(dist_utils.mean_across(terms.total.detach(), self.dist))
@@ -368,7 +387,9 @@ class Trainer:
         are several); keep best.safetensors by the mean of ``config.select``."""
         if self.dist.is_main:
             self.model.eval()
-            per_set = {label: self._score(data, save_first=i == 0) for i, (label, data) in enumerate(self.val_sets.items())}
+            with self._averaged():
+                per_set = {label: self._score(data, save_first=i == 0)
+                           for i, (label, data) in enumerate(self.val_sets.items())}  # fmt: skip
             row = {"step": self.step, "split": "val", **mean_over_sets(list(per_set.values()))}
             if len(per_set) > 1:
                 row["sets"] = per_set
@@ -378,7 +399,7 @@ class Trainer:
             score = row[self.config.select]
             if score is not None and (self.best_score is None or score < self.best_score):
                 self.best_score, self.best_epe = score, row["epe"]
-                save_checkpoint(self.run.file(BEST), self.model, metrics=row, step=self.step, train=self._train_metadata())
+                self._save_weights(self.run.file(BEST), row, step=self.step, train=self._train_metadata())
         dist_utils.barrier(self.dist)
 
     def _score(self, dataset, save_first: bool) -> dict[str, Any]:
