@@ -14,7 +14,7 @@ from ninet.train import TrainConfig, Trainer
 from ninet.train.ema import WeightAverage
 from ninet.train.run_dir import BEST, LAST, STATE
 from ninet.train.state import load_training_state
-from tests.train.test_trainer import tiny
+from tests.train.test_trainer import poison_the_second_loss, tiny
 
 
 def _small():
@@ -40,7 +40,8 @@ def test_the_average_follows_the_ramped_decay_by_hand():
     average.update(model)  # β_1 = min(0.9, 2/11): (2/11)·1.9 + (9/11)·4 = 3.6181…
     expected = 2 / 11 * 1.9 + 9 / 11 * 4.0
     w = average.weights
-    assert torch.allclose(w["0.weight"], torch.full((3, 2), expected)) and torch.allclose(w["1.bias"], torch.full((3,), expected))
+    assert torch.allclose(w["0.weight"], torch.full((3, 2), expected))
+    assert torch.allclose(w["1.bias"], torch.full((3,), expected))
     assert torch.allclose(w["1.running_mean"], torch.full((3,), expected))  # BatchNorm statistics are averaged too
     assert int(w["1.num_batches_tracked"]) == 40  # integers are copied, not averaged
     assert average.updates == 2 and average.rate() == pytest.approx(3 / 12)
@@ -99,7 +100,8 @@ def _start(tmp_path):
 def test_a_run_checkpoints_the_average_of_its_plain_steps(tmp_path):
     """The reference: a run without the average, its weights after every step, averaged here by the formula."""
     start = _start(tmp_path)
-    plain = Trainer(tiny(tmp_path, steps=3, init_checkpoint=str(start), checkpoint_every=1, keep_checkpoints=5, name="plain")).fit()
+    every_step = dict(checkpoint_every=1, keep_checkpoints=5)
+    plain = Trainer(tiny(tmp_path, steps=3, init_checkpoint=str(start), name="plain", **every_step)).fit()
     steps = [ninet.checkpoint.read_tensors(start)] + [
         ninet.checkpoint.read_tensors(plain.run_dir / "checkpoints" / f"step-{i:08d}.safetensors") for i in (1, 2, 3)
     ]
@@ -117,29 +119,17 @@ def test_a_run_checkpoints_the_average_of_its_plain_steps(tmp_path):
     assert all(torch.equal(state["model"][k], steps[3][k]) for k in floats)
     moved = [k for k in floats if not torch.allclose(steps[3][k], got[k], atol=1e-7)]
     assert moved  # the checkpoint is the average, not the last step
-    rows = [json.loads(line) for line in (averaged.run_dir / "metrics.jsonl").read_text().splitlines()]
-    plain_rows = [json.loads(line) for line in (plain.run_dir / "metrics.jsonl").read_text().splitlines()]
-    assert [r["loss"] for r in rows if "loss" in r] == [r["loss"] for r in plain_rows if "loss" in r]  # training unchanged
-    val, plain_val = [r for r in rows if r.get("split") == "val"][-1], [r for r in plain_rows if r.get("split") == "val"][-1]
-    assert val["epe"] != plain_val["epe"]  # validation scored the average
+    rows = lambda run: [json.loads(line) for line in (run.run_dir / "metrics.jsonl").read_text().splitlines()]  # noqa: E731
+    losses = lambda run: [r["loss"] for r in rows(run) if "loss" in r]  # noqa: E731
+    last_val = lambda run: [r for r in rows(run) if r.get("split") == "val"][-1]  # noqa: E731
+    assert losses(averaged) == losses(plain)  # the training itself is unchanged
+    assert last_val(averaged)["epe"] != last_val(plain)["epe"]  # validation scored the average
     best = ninet.checkpoint.read_tensors(averaged.run_dir / BEST)  # the one validation, at step 3: best is the average
     assert all(torch.equal(best[k], got[k]) for k in got)
 
 
 def test_a_skipped_step_leaves_the_average_alone(tmp_path, monkeypatch):
-    import ninet.train.trainer as trainer_module
-
-    real = trainer_module.NINetLoss.forward
-    calls = {"n": 0}
-
-    def poisoned(self, output, batch):
-        terms = real(self, output, batch)
-        calls["n"] += 1
-        if calls["n"] == 2:
-            terms.total = terms.total * float("nan")
-        return terms
-
-    monkeypatch.setattr(trainer_module.NINetLoss, "forward", poisoned)
+    poison_the_second_loss(monkeypatch)
     result = Trainer(tiny(tmp_path, steps=3, ema=0.9)).fit()
     assert result.skipped_steps == 1
     state = load_training_state(result.run_dir / STATE)

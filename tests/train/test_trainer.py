@@ -75,7 +75,8 @@ def test_normal_pretraining_leaves_the_disparity_path_alone(tmp_path):
     assert not torch.equal(trainer.model.normal_net.head.weight, normal)
 
 
-def test_nan_steps_are_skipped_and_never_reach_the_weights(tmp_path, monkeypatch):
+def poison_the_second_loss(monkeypatch) -> None:
+    """The trainer's second loss (step 2) becomes NaN; every other step is left as it is."""
     import ninet.train.trainer as trainer_module
 
     real = trainer_module.NINetLoss.forward
@@ -89,6 +90,10 @@ def test_nan_steps_are_skipped_and_never_reach_the_weights(tmp_path, monkeypatch
         return terms
 
     monkeypatch.setattr(trainer_module.NINetLoss, "forward", poisoned)
+
+
+def test_nan_steps_are_skipped_and_never_reach_the_weights(tmp_path, monkeypatch):
+    poison_the_second_loss(monkeypatch)
     result = Trainer(tiny(tmp_path, steps=3, checkpoint_every=1)).fit()
     assert result.status == "completed" and result.skipped_steps == 1
     weights = _weights(result.run_dir / LAST)
