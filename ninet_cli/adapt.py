@@ -23,6 +23,8 @@ from ninet_cli.train import (
     FreezeBnOption,
     KeepOption,
     ReinitOption,
+    TeacherForcingOption,
+    TeacherNoiseOption,
     ValCountOption,
     WarmupOption,
     given_options,
@@ -76,6 +78,8 @@ def adapt_command(
     reinit: ReinitOption = None,
     freeze_bn: FreezeBnOption = False,
     ema: EmaOption = 0.0,
+    teacher_forcing: TeacherForcingOption = 0.0,
+    teacher_noise: TeacherNoiseOption = TrainConfig.teacher_noise,
     warmup: WarmupOption = 0,
     set_: Annotated[Optional[list[str]], typer.Option("--set", help=(
         "A model option KEY=VALUE changed from the checkpoint's config (e.g. correlation_norm=domain); options that"
@@ -114,7 +118,7 @@ def adapt_command(
         checkpoint_every=checkpoint_every, keep_checkpoints=keep_checkpoints, log_every=log_every, val_every=val_every, val_count=val_count, out=out, name=name,
         init_checkpoint=str(from_), loss={**ADAPT_LOSS, **parse_loss_weights(loss or [])},
         augment=parse_assignments(augment or [], "--augment"), reinit=tuple(reinit or ()), freeze_bn=freeze_bn,
-        ema=ema, warmup=warmup,
+        ema=ema, teacher_forcing=teacher_forcing, teacher_noise=teacher_noise, warmup=warmup,
     )  # fmt: skip
     warn_about_roles(config)
     return run_training(config)

@@ -21,7 +21,7 @@ DIVERGED_EXIT = 3
 _SCENEFLOW = PRESETS["sceneflow"]
 _METRIC_NAMES = {"bad1": "bad-1", "bad2": "bad-2", "bad3": "bad-3", "d1": "D1", "epe": "EPE"}
 _CROP = f"{TrainConfig.crop[0]}x{TrainConfig.crop[1]}"
-#: ``--augment``, ``--freeze-bn``, ``--ema``, ``--warmup``, ``--val-count``, ``--keep-checkpoints`` and ``--reinit``, declared once for ``ninet train`` and ``ninet adapt``
+#: ``--augment``, ``--freeze-bn``, ``--ema``, ``--teacher-forcing``, ``--teacher-noise``, ``--warmup``, ``--val-count``, ``--keep-checkpoints`` and ``--reinit``, declared once for ``ninet train`` and ``ninet adapt``
 AugmentOption = Annotated[Optional[list[str]], typer.Option("--augment", help=(
     "An augmentation KEY=VALUE (a field of ninet.data.augment.Augment: greyscale=0.1, blur=0.3, noise=3,"
     " jpeg=0.3, vertical_shift=1, scale=0.8:1.2, …; ranges as min:max); repeat for several."
@@ -44,6 +44,13 @@ EmaOption = Annotated[float, typer.Option(help=(
     " the average (0: off). β is ramped up from 0.1 and reached after about 9/(1 − β) steps (0.99: 891), from"
     " where the average spans about the last 1/(1 − β) steps."
 ))]  # fmt: skip
+TeacherForcingOption = Annotated[float, typer.Option(help=(
+    "Share of each batch whose disparity enters one residual scale (1/4, 1/2 or full) at the target plus noise, so the"
+    " refinement learns to keep and sharpen a near-correct input (0: off; e.g. 0.5)."
+), min=0.0, max=1.0)]  # fmt: skip
+TeacherNoiseOption = Annotated[float, typer.Option(help=(
+    "The largest σ of the teacher-forcing noise, in pixels of the forced scale (an i.i.d. and a smooth part)."
+), min=0.0)]  # fmt: skip
 ReinitOption = Annotated[Optional[list[str]], typer.Option("--reinit", help=(
     "A part of the model to start afresh after --init/--from loads (e.g. confidence: every scale's confidence head);"
     " repeat for several."
@@ -144,6 +151,8 @@ def train_command(
     )] = None,  # fmt: skip
     freeze_bn: FreezeBnOption = False,
     ema: EmaOption = 0.0,
+    teacher_forcing: TeacherForcingOption = 0.0,
+    teacher_noise: TeacherNoiseOption = TrainConfig.teacher_noise,
     warmup: WarmupOption = 0,
     checkpoint_every: Annotated[int, typer.Option(help="Steps between checkpoints.")] = 100,
     keep_checkpoints: KeepOption = TrainConfig.keep_checkpoints,
@@ -196,7 +205,7 @@ def train_command(
     config = TrainConfig.with_preset(
         preset, model=model, data=data, val=tuple(val or ()), select=select, epochs=epochs, steps=length, batch_size=explicit("batch_size", batch_size),
         crop=crop_hw, lr=explicit("lr", lr), precision=precision, device=device, workers=workers, seed=seed,
-        freeze_bn=freeze_bn, ema=ema, warmup=warmup, checkpoint_every=checkpoint_every, keep_checkpoints=keep_checkpoints, log_every=log_every, val_every=val_every, val_count=val_count, out=out,
+        freeze_bn=freeze_bn, ema=ema, teacher_forcing=teacher_forcing, teacher_noise=teacher_noise, warmup=warmup, checkpoint_every=checkpoint_every, keep_checkpoints=keep_checkpoints, log_every=log_every, val_every=val_every, val_count=val_count, out=out,
         name=name, init_checkpoint=str(init) if init is not None else None, milestones=parse_milestones(milestones),
         max_bad_steps=max_bad_steps, loss=parse_loss_weights(loss) if loss else None,
         augment=parse_assignments(augment, "--augment") if augment else None, reinit=tuple(reinit or ()),

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 from torch import nn
 
@@ -26,6 +28,8 @@ IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 #: the modules with an ONNX-traceable path, chosen by their ``export`` attribute (see :meth:`NINet.for_export`)
 EXPORTABLE = (Correlation, SqueezedVolume, DynamicLocalFilter)
+#: ``entering(s, d)``: the disparity (B, 1, H_s, W_s), full-resolution pixels, that enters scale s
+Entering = Callable[[int, torch.Tensor], torch.Tensor]
 
 
 class CostVolume(nn.Module):
@@ -145,12 +149,14 @@ class NINet(nn.Module):
         """ImageNet mean/std normalisation (§0) of (B, 3, H, W) RGB in [0, 1]."""
         return (image - self.mean) / self.std
 
-    def forward(self, left: torch.Tensor, right: torch.Tensor) -> StereoOutput:
+    def forward(self, left: torch.Tensor, right: torch.Tensor, entering: Entering | None = None) -> StereoOutput:
         """Disparity, normals and confidence of a rectified pair.
 
         Args:
             left: (B, 3, H, W) float RGB in [0, 1], any H and W.
             right: (B, 3, H, W) float RGB in [0, 1].
+            entering: training only: ``entering(s, d)`` replaces the disparity d (B, 1, H_s, W_s) entering
+                scale s, padded as the pipeline pads (:class:`ninet.train.teacher_forcing.TeacherForcing`).
 
         Returns:
             :class:`StereoOutput` at the input's size; disparity in full-resolution pixels.
@@ -158,7 +164,7 @@ class NINet(nn.Module):
         dims = check_shapes(left=(left, "B 3 H W"), right=(right, "B 3 H W"))
         padder = InputPadder(dims["H"], dims["W"], self.multiple)
         left_n, right_n = padder.pad(self.normalise(left), self.normalise(right))
-        disparities, normals, confidences, rated = self.pipeline(left_n, right_n)
+        disparities, normals, confidences, rated = self.pipeline(left_n, right_n, entering)
         crop = lambda maps: [padder.unpad(m, s) for s, m in enumerate(maps)] if maps else None
         disparities, normals, confidences, rated = crop(disparities), crop(normals), crop(confidences), crop(rated)
         return StereoOutput(
@@ -184,11 +190,12 @@ class NINet(nn.Module):
         return self.pipeline(left, right)[:3]
 
     def pipeline(
-        self, left: torch.Tensor, right: torch.Tensor
+        self, left: torch.Tensor, right: torch.Tensor, entering: Entering | None = None
     ) -> tuple[list[torch.Tensor], list[torch.Tensor] | None, list[torch.Tensor] | None, list[torch.Tensor] | None]:
         """:meth:`forward_padded` and the disparities the confidences rate: ``[d_0 … d_3]``, normals,
         confidences, and ``[d̂_0 … d̂_3]`` or None, d̂_s the disparity entering scale s, before its
-        propagation (the head's input, so the one whose error c_s is trained on).
+        propagation (the head's input, so the one whose error c_s is trained on). ``entering``: as
+        :meth:`forward`'s.
         """
         left_pyr = [downsample_image(left, s) for s in range(4)]
         right_pyr = [downsample_image(right, s) for s in range(4)]
@@ -205,6 +212,8 @@ class NINet(nn.Module):
         rated: dict[int, torch.Tensor] = {}
         for s in (3, 2, 1, 0):
             d = full_precision_forward(self.head, features[3]) if s == 3 else upsample2(disparity[s + 1])
+            if entering is not None:
+                d = entering(s, d)  # teacher forcing (training): some samples enter at the target plus noise
             il, ir = left_pyr[s], right_pyr[s]
             normal = [normals[s]] if normals is not None else []
             if self.propagation is not None:

@@ -88,6 +88,11 @@ class TrainConfig:
     #: decay β of a moving average of the weights (:mod:`ninet.train.ema`); validation, best.safetensors and
     #: the checkpoints' weights are the average, the training state keeps the weights being trained; 0: off
     ema: float = 0.0
+    #: share of each batch whose disparity enters one residual scale at the target plus noise
+    #: (:mod:`ninet.train.teacher_forcing`); 0: off
+    teacher_forcing: float = 0.0
+    #: the largest σ of that noise, pixels of the forced scale
+    teacher_noise: float = 1.5
     log_every: int = 10
     #: validate every this many steps (besides each epoch end and the last step); 0: epoch ends only
     val_every: int = 0
@@ -166,6 +171,10 @@ class TrainConfig:
             return f"lr_factors must be finite numbers > 0, got {self.lr_factors}"
         if not (isinstance(self.ema, (int, float)) and not isinstance(self.ema, bool) and 0 <= self.ema < 1):
             return f"--ema must be a number in [0, 1) (the average's decay; 0: off), got {self.ema}"
+        if not (isinstance(self.teacher_forcing, (int, float)) and 0 <= self.teacher_forcing <= 1):
+            return f"--teacher-forcing must be a share in [0, 1] (0: off), got {self.teacher_forcing}"
+        if not (isinstance(self.teacher_noise, (int, float)) and math.isfinite(self.teacher_noise) and self.teacher_noise >= 0):
+            return f"--teacher-noise must be a finite number of pixels ≥ 0, got {self.teacher_noise}"
         if len(self.betas) != 2 or not all(math.isfinite(b) and 0 <= b < 1 for b in self.betas):
             return f"betas must be two numbers in [0, 1), got {self.betas}"
         return None

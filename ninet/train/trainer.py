@@ -33,6 +33,7 @@ from ninet.train.run_dir import BEST, CONFIG, RunDir
 from ninet.train.sampler import EpochIndexed, ResumableSampler
 from ninet.train.schedule import Schedule
 from ninet.train.state import load_training_state, save_training_state
+from ninet.train.teacher_forcing import forcing_for_step
 
 
 @dataclass
@@ -340,8 +341,9 @@ class Trainer:
         buffers = BufferSnapshot(self.model)  # BatchNorm statistics move in the forward pass: undo them on a bad step
         left = batch.left.contiguous(memory_format=self.memory_format)
         right = batch.right.contiguous(memory_format=self.memory_format)
+        entering = forcing_for_step(batch, c, self.step)
         with autocast(self.precision, self.device):
-            output = self.net(left, right)
+            output = self.net(left, right, entering) if entering is not None else self.net(left, right)
         terms = normal_only_loss(output, batch, self.loss_fn.weights) if phase == "normal" else self.loss_fn(output, batch)
         self.optimizer.zero_grad(set_to_none=True)
         # decided together: under DDP, backward() is a collective that every rank must enter or none
