@@ -1,24 +1,17 @@
 """scripts/refinement_oracle.py: an untrained refinement (zero-initialised residuals and affinities) passes a
 forced ground truth through unchanged, so its rows are known by hand."""
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 import torch
 
 import ninet
 from ninet.data.spec import open_dataset
-
-ROOT = Path(__file__).resolve().parents[2]
+from tests.scripts import load_script
 
 
 @pytest.fixture(scope="module")
 def refinement_oracle():
-    spec = importlib.util.spec_from_file_location("refinement_oracle", ROOT / "scripts" / "refinement_oracle.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("refinement_oracle")
 
 
 def test_a_fresh_refinement_keeps_a_forced_ground_truth_and_the_table_shows_every_row(refinement_oracle):

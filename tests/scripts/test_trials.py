@@ -1,20 +1,16 @@
 """scripts/trials.py: which runs count as finished, their scores on the whole validation sets, and the table against the baseline."""
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.scripts import load_script
 
 
 @pytest.fixture(scope="module")
 def trials():
-    spec = importlib.util.spec_from_file_location("trials", ROOT / "scripts" / "trials.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("trials")
 
 
 def _run(folder: Path, steps: int, vals: list[tuple[int, float, float]], best=True):
