@@ -78,7 +78,7 @@ class TeacherForcing:
         self.scales = torch.where(forced, scales, -1)
 
     def _noise(self, shape: torch.Size, scale: int) -> torch.Tensor:
-        """σ_iid ε + σ_smooth up(η) of Eq. above, (B, 1, H_s, W_s), full-resolution pixels."""
+        """σ_iid · ε + σ_smooth · up(η) (the module docstring), (B, 1, H_s, W_s), full-resolution pixels."""
         b, _, h, w = shape
         sigma = lambda: torch.rand(b, 1, 1, 1, generator=self.generator) * self.noise * 2**scale  # noqa: E731
         iid = torch.randn(shape, generator=self.generator)
