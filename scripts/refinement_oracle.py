@@ -55,7 +55,8 @@ def oracle(model, dataset, limit: int | None = None) -> dict[tuple[int | None, i
                 for s, d in enumerate(out.disparities):
                     full = torch.nn.functional.interpolate(d.float(), size=target.shape[-2:], mode="bilinear", align_corners=False)
                     sums[k, s].update(full, target, valid)
-    return {key: (acc.compute()["bad2"], acc.compute()["epe"]) for key, acc in sums.items()}
+    totals = {key: acc.compute() for key, acc in sums.items()}
+    return {key: (total["bad2"], total["epe"]) for key, total in totals.items()}
 
 
 def table(results: dict[str, dict], label_pairs: dict[str, int]) -> str:

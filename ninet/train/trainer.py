@@ -343,7 +343,7 @@ class Trainer:
         right = batch.right.contiguous(memory_format=self.memory_format)
         entering = forcing_for_step(batch, c, self.step)
         with autocast(self.precision, self.device):
-            output = self.net(left, right, entering) if entering is not None else self.net(left, right)
+            output = self.net(left, right, entering)
         terms = normal_only_loss(output, batch, self.loss_fn.weights) if phase == "normal" else self.loss_fn(output, batch)
         self.optimizer.zero_grad(set_to_none=True)
         # decided together: under DDP, backward() is a collective that every rank must enter or none
