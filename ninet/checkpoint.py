@@ -108,8 +108,11 @@ def read_tensors(path: str | Path, device: str | torch.device = "cpu") -> dict[s
     return open_safetensors(path, device=device)[1]
 
 
-#: config fields whose increase only adds input channels to existing layers (``grow`` in :func:`load_weights`)
-GROWING_FIELDS = ("local_cost_radius",)
+#: config fields whose increase only adds input channels to existing layers, or a zero-initialised module
+#: (``grow`` in :func:`load_weights`)
+GROWING_FIELDS = ("local_cost_radius", "window_match")
+#: the modules a growing field adds whole: a grown model keeps its own initial weights for them
+GROWN_MODULES = ("window_match.",)
 
 
 def grows(stored: NINetConfig, target: NINetConfig) -> bool:
@@ -144,8 +147,9 @@ def load_weights(model: torch.nn.Module, path: str | Path, device: str | torch.d
 
     Args:
         grow: a tensor the model has widened (:func:`grow_tensor`: more input or output channels) loads
-            into its leading channels, the rest zero; for a model built with a :data:`GROWING_FIELDS`
-            field larger than the checkpoint's (:func:`grows`).
+            into its leading channels, the rest zero, and a module of :data:`GROWN_MODULES` the
+            checkpoint lacks keeps the model's (zero-initialised) weights; for a model built with a
+            :data:`GROWING_FIELDS` field larger than the checkpoint's (:func:`grows`).
 
     Raises:
         CheckpointError: naming missing, unexpected and shape-mismatched keys.
@@ -158,6 +162,9 @@ def load_weights(model: torch.nn.Module, path: str | Path, device: str | torch.d
                 grown = grow_tensor(tensors[key], expected[key].shape)
                 if grown is not None:  # any other mismatch is named below
                     tensors[key] = grown
+        for key in set(expected) - set(tensors):
+            if key.startswith(GROWN_MODULES):
+                tensors[key] = expected[key]
     missing = sorted(set(expected) - set(tensors))
     unexpected = sorted(set(tensors) - set(expected))
     mismatched = sorted(k for k in set(expected) & set(tensors) if expected[k].shape != tensors[k].shape)

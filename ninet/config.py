@@ -113,6 +113,9 @@ class NINetConfig:
     #: d/2^s + k, k = −r … r (:mod:`ninet.models.local_cost`), 2r + 1 channels appended to X; 0 = none,
     #: the paper [R]. A checkpoint without the window (r = 0) grows into the model (:func:`ninet.checkpoint.load_weights`)
     local_cost_radius: int = 0
+    #: a learnt soft-argmin over that window after each residual stage (:mod:`ninet.models.window_match`):
+    #: d ← d + 2^s · g · Σ_k p_k k, zero-initialised, so a checkpoint without it grows into the model [R]
+    window_match: bool = False
 
     def __post_init__(self) -> None:
         if self.propagation not in PROPAGATIONS:
@@ -140,6 +143,8 @@ class NINetConfig:
             )
         if not 0 <= self.local_cost_radius <= MAX_LOCAL_COST_RADIUS:
             raise ConfigError(f"local_cost_radius must be in 0…{MAX_LOCAL_COST_RADIUS}, got {self.local_cost_radius}")
+        if self.window_match and not self.local_cost_radius:
+            raise ConfigError("window_match reads the local cost window: it needs local_cost_radius > 0")
         for key in ("affinity_eps", "affinity_gamma"):
             if not 0.0 < getattr(self, key) < math.inf:
                 raise ConfigError(f"{key} must be a positive finite number, got {getattr(self, key)}")

@@ -22,6 +22,7 @@ from ninet_cli.train import (
     EmaOption,
     FreezeBnOption,
     KeepOption,
+    LrScaleOption,
     ReinitOption,
     TeacherForcingOption,
     TeacherNoiseOption,
@@ -31,6 +32,7 @@ from ninet_cli.train import (
     parse_assignments,
     parse_crop,
     parse_loss_weights,
+    parse_lr_scale,
     parse_milestones,
     resume_run,
     run_training,
@@ -80,10 +82,11 @@ def adapt_command(
     ema: EmaOption = 0.0,
     teacher_forcing: TeacherForcingOption = 0.0,
     teacher_noise: TeacherNoiseOption = TrainConfig.teacher_noise,
+    lr_scale: LrScaleOption = None,
     warmup: WarmupOption = 0,
     set_: Annotated[Optional[list[str]], typer.Option("--set", help=(
         "A model option KEY=VALUE changed from the checkpoint's config (e.g. correlation_norm=domain); options that"
-        " reshape weights fail to load, except local_cost_radius=R from a checkpoint without it (new inputs start at zero)."
+        " reshape weights fail to load, except local_cost_radius=R and window_match=true from a checkpoint without them (new inputs and modules start at zero)."
     ))] = None,  # fmt: skip
     precision: Precision = "auto",
     device: Device = "auto",
@@ -118,7 +121,7 @@ def adapt_command(
         checkpoint_every=checkpoint_every, keep_checkpoints=keep_checkpoints, log_every=log_every, val_every=val_every, val_count=val_count, out=out, name=name,
         init_checkpoint=str(from_), loss={**ADAPT_LOSS, **parse_loss_weights(loss or [])},
         augment=parse_assignments(augment or [], "--augment"), reinit=tuple(reinit or ()), freeze_bn=freeze_bn,
-        ema=ema, teacher_forcing=teacher_forcing, teacher_noise=teacher_noise, warmup=warmup,
+        ema=ema, teacher_forcing=teacher_forcing, teacher_noise=teacher_noise, lr_scale=parse_lr_scale(lr_scale), warmup=warmup,
     )  # fmt: skip
     warn_about_roles(config)
     return run_training(config)

@@ -21,7 +21,7 @@ DIVERGED_EXIT = 3
 _SCENEFLOW = PRESETS["sceneflow"]
 _METRIC_NAMES = {"bad1": "bad-1", "bad2": "bad-2", "bad3": "bad-3", "d1": "D1", "epe": "EPE"}
 _CROP = f"{TrainConfig.crop[0]}x{TrainConfig.crop[1]}"
-#: ``--augment``, ``--freeze-bn``, ``--ema``, ``--teacher-forcing``, ``--teacher-noise``, ``--warmup``, ``--val-count``, ``--keep-checkpoints`` and ``--reinit``, declared once for ``ninet train`` and ``ninet adapt``
+#: ``--augment``, ``--freeze-bn``, ``--ema``, ``--teacher-forcing``, ``--teacher-noise``, ``--lr-scale``, ``--warmup``, ``--val-count``, ``--keep-checkpoints`` and ``--reinit``, declared once for ``ninet train`` and ``ninet adapt``
 AugmentOption = Annotated[Optional[list[str]], typer.Option("--augment", help=(
     "An augmentation KEY=VALUE (a field of ninet.data.augment.Augment: greyscale=0.1, blur=0.3, noise=3,"
     " jpeg=0.3, vertical_shift=1, scale=0.8:1.2, …; ranges as min:max); repeat for several."
@@ -51,6 +51,10 @@ TeacherForcingOption = Annotated[float, typer.Option(help=(
 TeacherNoiseOption = Annotated[float, typer.Option(help=(
     "The largest σ of the teacher-forcing noise, in pixels of the forced scale (an i.i.d. and a smooth part)."
 ), min=0.0)]  # fmt: skip
+LrScaleOption = Annotated[Optional[list[str]], typer.Option("--lr-scale", help=(
+    "An lr factor PREFIX=FACTOR for the parameters whose names start with PREFIX (e.g. window_match=20: a module"
+    " new to the --init/--from checkpoint learns faster than the rest); repeat for several."
+))]  # fmt: skip
 ReinitOption = Annotated[Optional[list[str]], typer.Option("--reinit", help=(
     "A part of the model to start afresh after --init/--from loads (e.g. confidence: every scale's confidence head);"
     " repeat for several."
@@ -153,6 +157,7 @@ def train_command(
     ema: EmaOption = 0.0,
     teacher_forcing: TeacherForcingOption = 0.0,
     teacher_noise: TeacherNoiseOption = TrainConfig.teacher_noise,
+    lr_scale: LrScaleOption = None,
     warmup: WarmupOption = 0,
     checkpoint_every: Annotated[int, typer.Option(help="Steps between checkpoints.")] = 100,
     keep_checkpoints: KeepOption = TrainConfig.keep_checkpoints,
@@ -205,13 +210,22 @@ def train_command(
     config = TrainConfig.with_preset(
         preset, model=model, data=data, val=tuple(val or ()), select=select, epochs=epochs, steps=length, batch_size=explicit("batch_size", batch_size),
         crop=crop_hw, lr=explicit("lr", lr), precision=precision, device=device, workers=workers, seed=seed,
-        freeze_bn=freeze_bn, ema=ema, teacher_forcing=teacher_forcing, teacher_noise=teacher_noise, warmup=warmup, checkpoint_every=checkpoint_every, keep_checkpoints=keep_checkpoints, log_every=log_every, val_every=val_every, val_count=val_count, out=out,
+        freeze_bn=freeze_bn, ema=ema, teacher_forcing=teacher_forcing, teacher_noise=teacher_noise, lr_scale=parse_lr_scale(lr_scale), warmup=warmup, checkpoint_every=checkpoint_every, keep_checkpoints=keep_checkpoints, log_every=log_every, val_every=val_every, val_count=val_count, out=out,
         name=name, init_checkpoint=str(init) if init is not None else None, milestones=parse_milestones(milestones),
         max_bad_steps=max_bad_steps, loss=parse_loss_weights(loss) if loss else None,
         augment=parse_assignments(augment, "--augment") if augment else None, reinit=tuple(reinit or ()),
     )  # fmt: skip
     warn_about_roles(config)
     return run_training(config)
+
+
+def parse_lr_scale(items: list[str] | None) -> dict[str, float]:
+    """``["window_match=20"]`` → {"window_match": 20.0}; a non-numeric factor → ConfigError."""
+    values = parse_assignments(items or [], "--lr-scale")
+    for key, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"--lr-scale {key}={value}: the factor must be a number")
+    return {key: float(value) for key, value in values.items()}
 
 
 def resume_run(resume: Path, given: dict[str, str], steps: int) -> int:

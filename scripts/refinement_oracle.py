@@ -40,16 +40,14 @@ def forcing_at(scale: int | None, target: torch.Tensor, valid: torch.Tensor):
 def oracle(model, dataset, limit: int | None = None) -> dict[tuple[int | None, int], tuple[float, float]]:
     """``{(forced scale, s): (bad-2 %, EPE px) of d_s}`` over the dataset's evaluated pixels (pooled)."""
     from ninet.eval import MetricAccumulator
+    from ninet.eval.run import evaluated_pixels
 
     sums = {(k, s): MetricAccumulator() for k in FORCED for s in range(4)}
     count = len(dataset) if limit is None else min(limit, len(dataset))
     with torch.inference_mode():
         for index in range(count):
             sample = dataset[index]
-            target, valid = sample.disparity[None], sample.valid[None].clone()
-            if "all" in sample.masks:
-                valid &= sample.masks["all"][None]
-            valid &= target < model.config.max_disp
+            target, valid = sample.disparity[None], evaluated_pixels(sample, model.config.max_disp)[None]
             for k in FORCED:
                 out = model(sample.left[None], sample.right[None], forcing_at(k, target, valid))
                 for s, d in enumerate(out.disparities):

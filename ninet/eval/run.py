@@ -107,6 +107,17 @@ def _mean_spread(spreads: list[dict[str, float | None]]) -> dict[str, float | No
     return {key: mean([s[key] for s in spreads if s[key] is not None]) for key in ("pred", "gt")}
 
 
+def evaluated_pixels(sample, max_disp: float | None = None):
+    """Bool, shaped as ``sample.valid``: where ``sample``'s ground truth is scored: valid, inside Middlebury
+    v2's evaluated area (its ``all`` mask) where the set has one, and below ``max_disp`` when given."""
+    evaluated = sample.valid.clone()
+    if "all" in sample.masks:  # Middlebury v2: the benchmark's evaluated area
+        evaluated &= sample.masks["all"]
+    if max_disp is not None:
+        evaluated &= sample.disparity < max_disp
+    return evaluated
+
+
 def evaluate(
     spec: str,
     checkpoint: str | Path | None = None,
@@ -188,11 +199,7 @@ def evaluate(
         if sample.left.shape != sample.right.shape:
             (rh, rw), (lh, lw) = sample.right.shape[-2:], sample.left.shape[-2:]
             raise DataError(f"{sample.meta.get('right')}: {rw}×{rh} differs from the left view {sample.meta.get('left')}, {lw}×{lh} (W×H)")
-        evaluated = sample.valid.clone()
-        if "all" in sample.masks:  # Middlebury v2: the benchmark's evaluated area
-            evaluated &= sample.masks["all"]
-        if max_disp is not None:
-            evaluated &= sample.disparity < max_disp
+        evaluated = evaluated_pixels(sample, max_disp)
         if not evaluated.any():
             skipped.append(
                 f"{name}: no ground truth"

@@ -20,6 +20,11 @@ from ninet.models.warp import full_precision, warp_right_to_left
 from ninet.shapes import check_shapes
 
 
+def unit_features(features: torch.Tensor) -> torch.Tensor:
+    """f̂ = f / ‖f‖ over the channels, in float32: (B, C, H, W) → (B, C, H, W)."""
+    return nn.functional.normalize(full_precision(features), dim=1)
+
+
 def local_correlation(left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor, radius: int) -> torch.Tensor:
     """C(k, x, y) = ⟨f̂_l(x, y), f̂_r(x − d(x, y) − k, y)⟩ for k = −r … r, f̂ the features at unit length.
 
@@ -35,10 +40,13 @@ def local_correlation(left: torch.Tensor, right: torch.Tensor, disparity: torch.
     Returns:
         (B, 2r + 1, H, W), channel j the offset k = j − r.
     """
-    check_shapes(left=(left, "B C H W"), right=(right, "B C H W"), disparity=(disparity, "B 1 H W"))
+    return unit_correlation(unit_features(left), unit_features(right), disparity, radius)
+
+
+def unit_correlation(left_unit: torch.Tensor, right_unit: torch.Tensor, disparity: torch.Tensor, radius: int) -> torch.Tensor:
+    """:func:`local_correlation` of features already at unit length (:func:`unit_features`)."""
+    check_shapes(left=(left_unit, "B C H W"), right=(right_unit, "B C H W"), disparity=(disparity, "B 1 H W"))
     k = 2 * radius + 1  # the only size named: a traced (ONNX) graph follows any B, H and W
-    left_unit = nn.functional.normalize(full_precision(left), dim=1)
-    right_unit = nn.functional.normalize(full_precision(right), dim=1)
     offsets = torch.arange(-radius, radius + 1, dtype=torch.float32, device=disparity.device).view(1, k, 1, 1, 1)
     shifted = (full_precision(disparity).detach().unsqueeze(1) + offsets).flatten(0, 1)  # (B·K, 1, H, W)
     repeated = right_unit.unsqueeze(1).expand(-1, k, -1, -1, -1).flatten(0, 1)  # (B·K, C, H, W)
@@ -64,8 +72,9 @@ class LocalCost(nn.Module):
     def channels(self) -> int:
         return 2 * self.radius + 1
 
-    def forward(self, left: Features, right: Features, disparity: torch.Tensor, scale: int) -> torch.Tensor:
-        """(B, 2r + 1, H_s, W_s) at scale ``scale`` for a disparity (B, 1, H_s, W_s) in full-resolution pixels."""
+    def views(self, left: Features, right: Features, scale: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Both views' features at scale ``scale``, at unit length: computed once per scale, read by every
+        window at that scale (:meth:`window`)."""
         if scale == 2:
             fl, fr = left.conv2, right.conv2
         elif scale == 1:
@@ -74,4 +83,12 @@ class LocalCost(nn.Module):
             fl, fr = upsample2(left.conv1), upsample2(right.conv1)
         else:
             raise ValueError(f"the local cost exists at scales 0, 1 and 2, not {scale}")
-        return local_correlation(fl, fr, scale_pixels(disparity, scale), self.radius)
+        return unit_features(fl), unit_features(fr)
+
+    def window(self, views: tuple[torch.Tensor, torch.Tensor], disparity: torch.Tensor, scale: int) -> torch.Tensor:
+        """(B, 2r + 1, H_s, W_s) from :meth:`views` for a disparity (B, 1, H_s, W_s) in full-resolution pixels."""
+        return unit_correlation(*views, scale_pixels(disparity, scale), self.radius)
+
+    def forward(self, left: Features, right: Features, disparity: torch.Tensor, scale: int) -> torch.Tensor:
+        """(B, 2r + 1, H_s, W_s) at scale ``scale`` for a disparity (B, 1, H_s, W_s) in full-resolution pixels."""
+        return self.window(self.views(left, right, scale), disparity, scale)

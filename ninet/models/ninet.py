@@ -22,6 +22,7 @@ from ninet.models.propagation import Propagation
 from ninet.models.residual import ResidualStage, residual_update
 from ninet.models.squeezed_volume import SqueezedVolume
 from ninet.models.warp import full_precision, full_precision_forward, warped_error
+from ninet.models.window_match import WindowMatch
 from ninet.shapes import check_shapes
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -134,6 +135,11 @@ class NINet(nn.Module):
                 for s in (2, 1, 0)
             }
         )
+        self.window_match: nn.ModuleDict | None = None
+        if config.window_match:
+            self.window_match = nn.ModuleDict(
+                {f"s{s}": WindowMatch(config.local_cost_radius, feature_ch[s], width) for s in (2, 1, 0)}
+            )
 
     def for_export(self, export: bool = True) -> NINet:
         """Put the correlation, squeezed volume and dynamic filters on their ONNX-traceable paths; returns self.
@@ -226,8 +232,12 @@ class NINet(nn.Module):
             if s <= 2:
                 error = warped_error(il, ir, d, s)
                 query = concat([il, ir, scale_pixels(d, s), error, *normal])
-                cost = self.local_cost(fl, fr, d, s) if self.local_cost is not None else None
+                views = self.local_cost.views(fl, fr, s) if self.local_cost is not None else None
+                cost = self.local_cost.window(views, d, s) if views is not None else None
                 d = residual_update(d, self.residual[f"s{s}"](query, features[s], cost), s)
+                if self.window_match is not None:  # the window read again at d_s, as a match
+                    offset = self.window_match[f"s{s}"](self.local_cost.window(views, d, s), il, features[s])
+                    d = residual_update(d, offset, s)
             disparity[s] = d
         return (
             [disparity[s] for s in range(4)],

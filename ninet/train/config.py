@@ -93,6 +93,9 @@ class TrainConfig:
     teacher_forcing: float = 0.0
     #: the largest σ of that noise, pixels of the forced scale
     teacher_noise: float = 1.5
+    #: lr factors by parameter-name prefix (``--lr-scale window_match=20``): a module new to the
+    #: checkpoint learns at its own pace (:func:`ninet.train.schedule.parameter_groups`)
+    lr_scale: dict[str, float] = field(default_factory=dict)
     log_every: int = 10
     #: validate every this many steps (besides each epoch end and the last step); 0: epoch ends only
     val_every: int = 0
@@ -175,6 +178,9 @@ class TrainConfig:
             return f"--teacher-forcing must be a share in [0, 1] (0: off), got {self.teacher_forcing}"
         if not (isinstance(self.teacher_noise, (int, float)) and math.isfinite(self.teacher_noise) and self.teacher_noise >= 0):
             return f"--teacher-noise must be a finite number of pixels ≥ 0, got {self.teacher_noise}"
+        for prefix, factor in self.lr_scale.items():
+            if not (isinstance(prefix, str) and prefix) or isinstance(factor, bool) or not _positive(factor):
+                return f"--lr-scale {prefix}={factor}: needs a parameter-name prefix and a finite factor > 0"
         if len(self.betas) != 2 or not all(math.isfinite(b) and 0 <= b < 1 for b in self.betas):
             return f"betas must be two numbers in [0, 1), got {self.betas}"
         return None

@@ -6,6 +6,10 @@ import bisect
 import math
 from dataclasses import dataclass
 
+import torch
+
+from ninet.errors import ConfigError
+
 
 @dataclass(frozen=True)
 class Schedule:
@@ -51,3 +55,25 @@ class Schedule:
     def is_epoch_end(self, step: int) -> bool:
         """True after the last step of an epoch (``step`` 0-based)."""
         return (step + 1) % self.steps_per_epoch == 0
+
+
+def parameter_groups(model: torch.nn.Module, lr_scale: dict[str, float]) -> list[dict]:
+    """The optimiser's parameter groups: one per ``lr_scale`` prefix, each with its ``lr_scale`` factor,
+    and the rest at factor 1 (the schedule's lr times the group's factor is its lr).
+
+    Raises:
+        ConfigError: a prefix that names no parameter, or a parameter two prefixes name.
+    """
+    named = dict(model.named_parameters())
+    groups, taken = [], set()
+    for prefix, factor in lr_scale.items():
+        names = [n for n in named if n == prefix or n.startswith(prefix + ".")]
+        if not names:
+            modules = sorted({n.split(".")[0] for n in named})
+            raise ConfigError(f"--lr-scale {prefix}: no parameter of the model is named so; top-level modules: {', '.join(modules)}")
+        if taken & set(names):
+            raise ConfigError(f"--lr-scale {prefix}: its parameters are already scaled by another prefix")
+        taken |= set(names)
+        groups.append({"params": [named[n] for n in names], "lr_scale": float(factor)})
+    rest = [p for n, p in named.items() if n not in taken]
+    return [{"params": rest, "lr_scale": 1.0}, *groups]

@@ -31,7 +31,7 @@ from ninet.train.guard import BufferSnapshot, batch_problem, gradients_finite
 from ninet.train.manifest import CheckpointStore
 from ninet.train.run_dir import BEST, CONFIG, RunDir
 from ninet.train.sampler import EpochIndexed, ResumableSampler
-from ninet.train.schedule import Schedule
+from ninet.train.schedule import Schedule, parameter_groups
 from ninet.train.state import load_training_state, save_training_state
 from ninet.train.teacher_forcing import forcing_for_step
 
@@ -150,7 +150,7 @@ class Trainer:
         total = c.steps or int(math.ceil((c.epochs or 1.0) * steps_per_epoch))
         normal_fraction = c.normal_fraction if c.model.normal_branch else 0.0
         self.schedule = Schedule.build(total, steps_per_epoch, c.lr, normal_fraction, c.milestones, c.lr_factors, c.warmup)
-        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=c.lr, betas=c.betas)
+        self.optimizer = torch.optim.Adam(parameter_groups(self.model, c.lr_scale), lr=c.lr, betas=c.betas)
         self.scaler = torch.amp.GradScaler("cuda") if self.precision == "fp16" else None
         self.loss_fn = NINetLoss(c.loss_weights())
         self.step, self.skipped, self.bad_in_a_row, self.best_epe, self.best_score = 0, 0, 0, None, None
@@ -330,7 +330,7 @@ class Trainer:
         batch = batch.to(self.device)
         lr = s.lr(self.step)
         for group in self.optimizer.param_groups:
-            group["lr"] = lr
+            group["lr"] = lr * group.get("lr_scale", 1.0)  # a state saved before lr_scale has one group
         phase = s.phase(self.step)
         self.net.train()
         if c.freeze_bn:

@@ -32,7 +32,7 @@ def test_adapt_trains_on_proxies_with_synthetic_pairs_mixed_in(tmp_path, capsys,
     args = ["adapt", "--from", str(tiny_checkpoint), "--data", f"proxy:{tmp_path / 'proxies'}", "--mix", "synth:4@64x128@0.5",
             "--steps", "2", "--crop", "64x128", "--precision", "fp32", "--device", "cpu", "--val-every", "0",
             "--val", "synth:2@64x128@val", "--loss", "smoothness=0.2", "--augment", "vertical_shift=1",
-            "--set", "correlation_norm=domain", "--set", "local_cost_radius=1", "--freeze-bn", "--ema", "0.9", "--teacher-forcing", "0.5", "--teacher-noise", "2", "--warmup", "3", "--val-count", "1", "--out", str(out), "--name", "a"]  # fmt: skip
+            "--set", "correlation_norm=domain", "--set", "local_cost_radius=1", "--set", "window_match=true", "--lr-scale", "window_match=20", "--freeze-bn", "--ema", "0.9", "--teacher-forcing", "0.5", "--teacher-noise", "2", "--warmup", "3", "--val-count", "1", "--out", str(out), "--name", "a"]  # fmt: skip
     assert main(args) == 0, capsys.readouterr().err
     saved = json.loads((out / "a" / "config.json").read_text())["train"]
     assert saved["mix"] == "synth:4@64x128" and saved["mix_fraction"] == 0.5
@@ -40,6 +40,7 @@ def test_adapt_trains_on_proxies_with_synthetic_pairs_mixed_in(tmp_path, capsys,
     assert saved["model"]["name"] == "ndp" and saved["model"]["max_disp"] == 32
     assert saved["model"]["correlation_norm"] == "domain" and saved["augment"] == {"vertical_shift": 1}
     assert saved["model"]["local_cost_radius"] == 1  # grown from the checkpoint (its new inputs at zero)
+    assert saved["model"]["window_match"] is True and saved["lr_scale"] == {"window_match": 20.0}
     assert saved["freeze_bn"] is True and saved["warmup"] == 3 and saved["ema"] == 0.9
     assert saved["teacher_forcing"] == 0.5 and saved["teacher_noise"] == 2.0
     lr = {r["step"]: r["lr"] for r in map(json.loads, (out / "a" / "metrics.jsonl").read_text().splitlines()) if "lr" in r}

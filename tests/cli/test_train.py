@@ -26,6 +26,9 @@ def test_train_writes_a_run(tmp_path, capsys):
         (["train", "--precision", "fp8"], "'--precision': 'fp8' is not one of auto, fp32, bf16, fp16"),
         (["train", "--device", "tpu"], "'--device': 'tpu' is not auto, cpu, cuda or cuda:N"),
         (["train", "--preset", "imagenet"], "unknown preset"),
+        (["train", *TINY, "--steps", "1", "--lr-scale", "window_match=fast"], "--lr-scale window_match=fast: the factor must be a number"),
+        (["train", *TINY, "--steps", "1", "--lr-scale", "window_match=20"], "--lr-scale window_match: no parameter of the model is named so"),
+        (["train", *TINY, "--steps", "1", "--lr-scale", "residual=-1"], "--lr-scale residual=-1.0: needs a parameter-name prefix and a finite factor > 0"),
     ],
 )
 def test_bad_arguments_are_one_line_exit_2(tmp_path, capsys, args, fragment):

@@ -1,12 +1,12 @@
 import pytest
 import torch
 
-import ninet
-from ninet.checkpoint import grow_tensor, grows, load_weights
+from ninet.checkpoint import grow_tensor, grows
 from ninet.config import NINetConfig
-from ninet.errors import CheckpointError, ConfigError
+from ninet.errors import ConfigError
 from ninet.models.encoder import Features
 from ninet.models.local_cost import LocalCost, local_correlation
+from tests.models import grown_from, perturbed_checkpoint, shifted_pair
 
 
 def _naive(left, right, disparity, radius):
@@ -88,30 +88,14 @@ def test_grow_tensor_pads_inputs_and_outputs_with_zeros():
     assert grow_tensor(stored, torch.Size((1, 4, 1, 1))) is None  # nor fewer channels
 
 
-@pytest.fixture
-def perturbed_checkpoint(tmp_path):
-    torch.manual_seed(3)
-    model = ninet.create_model("arl-ndp", max_disp=64)
-    with torch.no_grad():
-        for p in model.parameters():
-            p.add_(torch.randn_like(p) * 0.01)
-    return model.eval(), ninet.save_checkpoint(tmp_path / "m.safetensors", model)
-
-
-def test_a_grown_model_starts_as_its_checkpoint_and_reads_the_window(perturbed_checkpoint):
-    model, path = perturbed_checkpoint
+def test_a_grown_model_starts_as_its_checkpoint_and_reads_the_window(tmp_path):
+    model, path = perturbed_checkpoint(tmp_path / "m.safetensors")
     config = model.config.replace(local_cost_radius=2)
     assert grows(model.config, config) and not grows(config, model.config)
     with pytest.raises(ConfigError, match="grows only from 0, this one has 2"):
         grows(config, config.replace(local_cost_radius=3))  # r = 2's k = −2 … 2 would land on k = −3 … 1
-    grown = ninet.create_model(config)
-    with pytest.raises(CheckpointError, match="shape-mismatched"):
-        load_weights(grown, path)  # without grow the new inputs are refused, naming the keys
-    load_weights(grown, path, grow=True)
-    grown.eval()
-    torch.manual_seed(4)
-    left = torch.rand(1, 3, 64, 128)
-    right = torch.roll(left, -4, dims=3)
+    grown = grown_from(path, config, refusal="shape-mismatched")
+    left, right = shifted_pair()
     with torch.no_grad():
         # the same up to rounding (a wider convolution may take another oneDNN kernel: bit-equal on
         # AVX-512, not on AVX2)

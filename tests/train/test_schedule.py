@@ -65,3 +65,22 @@ def test_sampler_shards_ranks_like_a_global_batch():
     assert sorted(ranks[0] + ranks[1]) == sorted(single)
     for b in range(3):  # global batch b = the two ranks' batch b
         assert sorted(ranks[0][2 * b : 2 * b + 2] + ranks[1][2 * b : 2 * b + 2]) == sorted(single[4 * b : 4 * b + 4])
+
+
+def test_parameter_groups_scale_the_named_modules_only():
+    from torch import nn
+
+    from ninet.train.schedule import parameter_groups
+
+    model = nn.Sequential(nn.Linear(2, 3), nn.Linear(3, 1))  # parameters "0.weight", "0.bias", "1.weight", "1.bias"
+    rest, scaled = parameter_groups(model, {"1": 20.0})
+    assert rest["lr_scale"] == 1.0 and scaled["lr_scale"] == 20.0
+    assert [p is q for p, q in zip(scaled["params"], model[1].parameters())] == [True, True]
+    assert [p is q for p, q in zip(rest["params"], model[0].parameters())] == [True, True]
+    assert len(parameter_groups(model, {})) == 1 and len(parameter_groups(model, {})[0]["params"]) == 4
+    with pytest.raises(ConfigError, match="--lr-scale window_match: no parameter .* top-level modules: 0, 1"):
+        parameter_groups(model, {"window_match": 2.0})
+    with pytest.raises(ConfigError, match="already scaled"):
+        parameter_groups(model, {"1": 2.0, "1.weight": 3.0})
+    with pytest.raises(ConfigError, match="--lr-scale x=0"):
+        TrainConfig(lr_scale={"x": 0})

@@ -186,3 +186,13 @@ def test_freeze_bn_keeps_the_running_statistics_and_trains_the_rest(tmp_path):
     assert any(not torch.equal(runs[False][k], before[k]) for k in stats)  # not frozen: batch statistics moved them
     convs = [k for k in before if k.endswith("conv1.weight")]
     assert any(not torch.equal(runs[True][k], before[k]) for k in convs)  # the weights still trained
+
+
+def test_lr_scale_gives_a_module_its_own_learning_rate(tmp_path):
+    trainer = Trainer(tiny(tmp_path, steps=1, lr=1e-3, lr_scale={"confidence": 10.0}))
+    trainer.fit()
+    rest, confidence = trainer.optimizer.param_groups
+    assert rest["lr"] == pytest.approx(1e-3) and confidence["lr"] == pytest.approx(1e-2)
+    names = {id(p): n for n, p in trainer.model.named_parameters()}
+    assert confidence["params"] and all(names[id(p)].startswith("confidence.") for p in confidence["params"])
+    assert not any(names[id(p)].startswith("confidence.") for p in rest["params"])
