@@ -108,9 +108,9 @@ def read_tensors(path: str | Path, device: str | torch.device = "cpu") -> dict[s
     return open_safetensors(path, device=device)[1]
 
 
-#: config fields whose increase only adds input channels to existing layers, or a zero-initialised module
-#: (``grow`` in :func:`load_weights`)
-GROWING_FIELDS = ("local_cost_radius", "window_match")
+#: config fields whose increase only adds input channels to existing layers, or a module whose output
+#: starts at zero (``grow`` in :func:`load_weights`)
+GROWING_FIELDS = ("local_cost_radius", "window_match", "coarse_window_match")
 #: the modules a growing field adds whole: a grown model keeps its own initial weights for them
 GROWN_MODULES = ("window_match.",)
 
@@ -121,14 +121,33 @@ def grows(stored: NINetConfig, target: NINetConfig) -> bool:
     Raises:
         ConfigError: a field growing from a non-zero value. The window's channels are laid out around
             its centre (k = −r … r), so r = 3's weights would land on k = −6 … 0 of r = 6: only a
-            block appended whole (from 0) leaves the grown model computing what it did.
+            block appended whole (from 0) leaves the grown model computing what it did. Or another
+            field changing the weights' shapes too (e.g. the width): growing would zero-pad those
+            tensors silently, where a strict load names them.
     """
     larger = [key for key in GROWING_FIELDS if getattr(target, key) > getattr(stored, key)]
     for key in larger:
         if getattr(stored, key):
             raise ConfigError(f"{key}: a checkpoint grows only from 0, this one has {getattr(stored, key)} (asked for "
                               f"{getattr(target, key)}); keep {getattr(stored, key)} or train from a checkpoint without it")  # fmt: skip
+    if larger:
+        ungrown = target.replace(**{key: getattr(stored, key) for key in larger})
+        changed = sorted(k for k, (a, b) in _shapes(ungrown, stored).items() if a != b)
+        if changed:
+            raise ConfigError(f"{', '.join(larger)} grows the checkpoint, but other options change the shapes of "
+                              f"{len(changed)} of its weights too (e.g. {changed[0]}); change one at a time")  # fmt: skip
     return bool(larger)
+
+
+def _shapes(*configs: NINetConfig) -> dict[str, tuple]:
+    """``{key: (shape in configs[0]'s model, shape in configs[1]'s, …)}`` over every key, built on the meta
+    device (no memory); a key a model lacks has shape None there."""
+    from ninet.models.ninet import NINet
+
+    with torch.device("meta"):
+        states = [NINet(config).state_dict() for config in configs]
+    keys = set().union(*states)
+    return {key: tuple(tuple(s[key].shape) if key in s else None for s in states) for key in keys}
 
 
 def grow_tensor(stored: torch.Tensor, shape: torch.Size) -> torch.Tensor | None:
@@ -148,7 +167,7 @@ def load_weights(model: torch.nn.Module, path: str | Path, device: str | torch.d
     Args:
         grow: a tensor the model has widened (:func:`grow_tensor`: more input or output channels) loads
             into its leading channels, the rest zero, and a module of :data:`GROWN_MODULES` the
-            checkpoint lacks keeps the model's (zero-initialised) weights; for a model built with a
+            checkpoint lacks keeps the model's initial weights (its output starts at zero); for a model built with a
             :data:`GROWING_FIELDS` field larger than the checkpoint's (:func:`grows`).
 
     Raises:

@@ -116,6 +116,9 @@ class NINetConfig:
     #: a learnt soft-argmin over that window after each residual stage (:mod:`ninet.models.window_match`):
     #: d ← d + 2^s · g · Σ_k p_k k, zero-initialised, so a checkpoint without it grows into the model [R]
     window_match: bool = False
+    #: the same match at 1/8 on the head's d_3, over a window of the encoder's 1/8 features (conv3, which the
+    #: correlation reads), before NDP: reaches ±8r full-resolution pixels, the finer windows ±4r at most [R]
+    coarse_window_match: bool = False
 
     def __post_init__(self) -> None:
         if self.propagation not in PROPAGATIONS:
@@ -143,8 +146,9 @@ class NINetConfig:
             )
         if not 0 <= self.local_cost_radius <= MAX_LOCAL_COST_RADIUS:
             raise ConfigError(f"local_cost_radius must be in 0…{MAX_LOCAL_COST_RADIUS}, got {self.local_cost_radius}")
-        if self.window_match and not self.local_cost_radius:
-            raise ConfigError("window_match reads the local cost window: it needs local_cost_radius > 0")
+        for key in ("window_match", "coarse_window_match"):
+            if getattr(self, key) and not self.local_cost_radius:
+                raise ConfigError(f"{key} reads the local cost window: it needs local_cost_radius > 0")
         for key in ("affinity_eps", "affinity_gamma"):
             if not 0.0 < getattr(self, key) < math.inf:
                 raise ConfigError(f"{key} must be a positive finite number, got {getattr(self, key)}")

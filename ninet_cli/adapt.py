@@ -86,7 +86,7 @@ def adapt_command(
     warmup: WarmupOption = 0,
     set_: Annotated[Optional[list[str]], typer.Option("--set", help=(
         "A model option KEY=VALUE changed from the checkpoint's config (e.g. correlation_norm=domain); options that"
-        " reshape weights fail to load, except local_cost_radius=R and window_match=true from a checkpoint without them (new inputs and modules start at zero)."
+        " reshape weights fail to load, except local_cost_radius=R, window_match=true and coarse_window_match=true from a checkpoint without them (new inputs and modules start at zero)."
     ))] = None,  # fmt: skip
     precision: Precision = "auto",
     device: Device = "auto",

@@ -173,8 +173,8 @@ def train_command(
     milestones: Annotated[Optional[str], typer.Option(help="lr milestones as fractions of the run, e.g. 0.5,0.75,0.9.")] = None,
     set_: Annotated[Optional[list[str]], typer.Option("--set", help=(
         "A model option KEY=VALUE (a field of the variant's config, e.g. propagation_clamp=true); repeat for"
-        " several. With --init, options that reshape weights fail to load, except local_cost_radius=R from a"
-        " checkpoint without it (its new inputs start at zero)."
+        " several. With --init, options that reshape weights fail to load, except local_cost_radius=R,"
+        " window_match=true and coarse_window_match=true from a checkpoint without them (new inputs and modules start at zero)."
     ))] = None,  # fmt: skip
     max_bad_steps: Annotated[int, typer.Option(help="Stop (exit 3) after this many consecutive non-finite steps.", min=1)] = 10,
     loss: Annotated[Optional[list[str]], typer.Option("--loss", help=(

@@ -1,4 +1,4 @@
-"""A local cost window around the current disparity, an input of the residual stages [R].
+"""A local cost window around the current disparity, an input of the residual stages and the window matches [R].
 
 The paper's residual stages see the match at the current disparity only through the warped colour
 error E_s (§0): one photometric number per channel, no view of the alternatives. A residual then has to
@@ -55,9 +55,11 @@ def unit_correlation(left_unit: torch.Tensor, right_unit: torch.Tensor, disparit
 
 
 class LocalCost(nn.Module):
-    """The cost window of every residual scale s = 2, 1, 0 from the encoder's features of both views.
+    """The cost window at scale s = 3 … 0 from the encoder's features of both views.
 
-    Scale 2 reads the 1/4 features (conv2), scale 1 the 1/2 features (conv1), scale 0 the 1/2 features
+    Scale 3 reads the 1/8 features (conv3, before any domain normalisation the correlation applies; only
+    the coarse window match reads it),
+    scale 2 the 1/4 features (conv2), scale 1 the 1/2 features (conv1), scale 0 the 1/2 features
     upsampled ×2 (the encoder has no full-resolution layer).
 
     Args:
@@ -75,14 +77,16 @@ class LocalCost(nn.Module):
     def views(self, left: Features, right: Features, scale: int) -> tuple[torch.Tensor, torch.Tensor]:
         """Both views' features at scale ``scale``, at unit length: computed once per scale, read by every
         window at that scale (:meth:`window`)."""
-        if scale == 2:
+        if scale == 3:
+            fl, fr = left.conv3, right.conv3
+        elif scale == 2:
             fl, fr = left.conv2, right.conv2
         elif scale == 1:
             fl, fr = left.conv1, right.conv1
         elif scale == 0:
             fl, fr = upsample2(left.conv1), upsample2(right.conv1)
         else:
-            raise ValueError(f"the local cost exists at scales 0, 1 and 2, not {scale}")
+            raise ValueError(f"the local cost exists at scales 0 … 3, not {scale}")
         return unit_features(fl), unit_features(fr)
 
     def window(self, views: tuple[torch.Tensor, torch.Tensor], disparity: torch.Tensor, scale: int) -> torch.Tensor:

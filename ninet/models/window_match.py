@@ -1,4 +1,4 @@
-"""A learnt soft-argmin over the local cost window, after each residual stage [R].
+"""A learnt soft-argmin over the local cost window, after each residual stage, and at 1/8 on the head [R].
 
 Measured on v10 (``docs/diagnosis.md``): the residual stages learnt to correct the coarser scale's
 errors from the decoder features, not to read the match in their cost window. Forced to the ground
@@ -12,6 +12,11 @@ with C the cosine window at the stage's output (:func:`ninet.models.local_cost.l
 β a learnt sharpness, Δ learnt logits and g a learnt gate, both from a small conv net over the window,
 the left image and the decoder features. Δ and g start at zero, so a step added to a trained model
 leaves its output unchanged; training opens the gate where reading the window lowers the loss.
+
+``coarse_window_match`` puts the same step at 1/8, on the regression of the disparity head, over a window
+of the encoder's 1/8 features (conv3, the ones the correlation reads): there r pixels reach 8r full-resolution pixels, past the finer
+windows' reach (``docs/diagnosis.md``: the plain winner of that window alone brings 21 points more of
+Middlebury's pixels within 4 px, and loses on DrivingStereo, so the gate has to choose).
 """
 
 from __future__ import annotations
@@ -49,10 +54,16 @@ class WindowMatch(nn.Module):
         self.context = nn.Sequential(conv(window + 3 + feature_ch, hidden), conv(hidden, hidden))
         self.logits = nn.Conv2d(hidden, window, 1)
         self.gate = nn.Conv2d(hidden, 1, 1)
+        self.sharpness = nn.Parameter(torch.tensor(INITIAL_SHARPNESS))
+        self.reset_parameters()
+
+    def reset_parameters(self) -> None:
+        """Δ and g at zero, β at its start: the step moves nothing (``--reinit`` calls it after its children's)."""
         for layer in (self.logits, self.gate):
             nn.init.zeros_(layer.weight)
             nn.init.zeros_(layer.bias)
-        self.sharpness = nn.Parameter(torch.tensor(INITIAL_SHARPNESS))
+        with torch.no_grad():
+            self.sharpness.fill_(INITIAL_SHARPNESS)
 
     def forward(self, cost: torch.Tensor, image: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
         """``cost`` (B, 2r + 1, H, W) cosines, ``image`` (B, 3, H, W) the left view, ``features`` (B, F, H, W)

@@ -40,7 +40,7 @@ def reinitialise(model: torch.nn.Module, names: tuple[str, ...] | list[str]) -> 
         except AttributeError:
             known = ", ".join(n for n, _ in model.named_children())
             raise ConfigError(f"--reinit {name}: not a part of this model; its parts: {known}") from None
-        for module in part.modules():
+        for module in reversed(list(part.modules())):  # children first: a parent's reset has the last word
             if hasattr(module, "reset_parameters"):
                 module.reset_parameters()
                 drawn += sum(p.numel() for p in module.parameters(recurse=False))

@@ -69,8 +69,10 @@ def test_each_scale_reads_its_encoder_features():
     d1 = torch.rand(1, 1, 8, 16) * 8
     torch.testing.assert_close(cost(left, right, d1, 1), local_correlation(left.conv1, right.conv1, d1 / 2, 1))
     assert cost(left, right, torch.rand(1, 1, 16, 32), 0).shape == (1, 3, 16, 32)
+    d3 = torch.rand(1, 1, 2, 4) * 8
+    torch.testing.assert_close(cost(left, right, d3, 3), local_correlation(left.conv3, right.conv3, d3 / 8, 1))
     with pytest.raises(ValueError):
-        cost(left, right, d2, 3)
+        cost(left, right, d2, 4)
 
 
 def test_radius_is_validated():

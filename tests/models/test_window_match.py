@@ -40,9 +40,10 @@ def test_a_fresh_step_moves_nothing_and_an_open_gate_moves_to_the_windows_winner
 
 
 def test_window_match_needs_the_window():
-    with pytest.raises(ConfigError, match="needs local_cost_radius > 0"):
-        NINetConfig(window_match=True)
-    assert NINetConfig(window_match=True, local_cost_radius=2).window_match
+    for key in ("window_match", "coarse_window_match"):
+        with pytest.raises(ConfigError, match=f"{key} reads the local cost window: it needs local_cost_radius > 0"):
+            NINetConfig(**{key: True})
+        assert getattr(NINetConfig(local_cost_radius=2, **{key: True}), key)
 
 
 def test_a_checkpoint_without_the_step_grows_into_a_model_with_it(tmp_path):
@@ -57,3 +58,77 @@ def test_a_checkpoint_without_the_step_grows_into_a_model_with_it(tmp_path):
             stage.gate.bias.fill_(1.0)
         moved = (model(left, right).disparity - grown(left, right).disparity).abs()
     assert moved.max() > 1e-2
+
+
+def test_the_coarse_match_grows_into_a_model_with_the_fine_ones_and_moves_d3_by_eight_pixels_a_step(tmp_path):
+    model, path = perturbed_checkpoint(tmp_path / "m.safetensors", local_cost_radius=2, window_match=True)
+    config = model.config.replace(coarse_window_match=True)
+    assert grows(model.config, config) and not grows(config, model.config)
+    grown = grown_from(path, config, refusal=r"9 missing keys \(window_match\.\* ×9\)")
+    assert sorted(grown.window_match) == ["s0", "s1", "s2", "s3"]
+    left, right = shifted_pair()
+    with torch.no_grad():
+        before, at_start = model.pipeline(left, right)[0], grown.pipeline(left, right)[0]
+        assert all(torch.equal(a, b) for a, b in zip(at_start, before))  # the new step adds exactly 0
+        coarse = grown.window_match["s3"]
+        coarse.gate.bias.fill_(1.0)
+        coarse.sharpness.fill_(0.0)  # p uniform over k = −2 … 2: Σ p_k k = 0, d_3 unchanged
+        torch.testing.assert_close(grown.pipeline(left, right)[0][3], before[3], rtol=0, atol=1e-5)
+        coarse.logits.bias.copy_(torch.tensor([0.0, 0.0, 0.0, 0.0, 100.0]))  # all the weight on k = +2
+        grown.propagation = None  # d_3 as the match leaves it, before NDP
+        model.propagation = None
+        moved = grown.pipeline(left, right)[0][3] - model.pipeline(left, right)[0][3]
+    torch.testing.assert_close(moved, torch.full_like(moved, 16.0))  # 2 pixels of 1/8 = 16 full-resolution pixels
+
+
+def test_a_model_with_only_the_coarse_match_has_no_fine_ones():
+    import ninet
+
+    model = ninet.create_model("arl-ndp", max_disp=64, local_cost_radius=1, coarse_window_match=True)
+    assert sorted(model.window_match) == ["s3"] and model.matches(3) and not model.matches(0)
+
+
+def test_growing_refuses_a_second_change_of_the_weights_shapes():
+    stored = NINetConfig(local_cost_radius=2, max_disp=64, width=0.25)
+    assert grows(stored, stored.replace(window_match=True, propagation_clamp=False))  # a field that keeps the weights
+    with pytest.raises(ConfigError, match="window_match grows the checkpoint, but other options change the shapes of"):
+        grows(stored, stored.replace(window_match=True, width=0.5))  # the wider layers would load zero-padded
+
+
+def test_the_coarse_match_reads_the_head_against_the_1_8_window():
+    import ninet
+    from ninet.models.local_cost import local_correlation
+
+    model = ninet.create_model("arl-ndp", max_disp=64, local_cost_radius=2, coarse_window_match=True).eval()
+    model.propagation = None  # d_3 as the match leaves it
+    coarse = model.window_match["s3"]
+    left, right = shifted_pair()
+    with torch.no_grad():
+        coarse.gate.bias.fill_(1.0)
+        coarse.sharpness.fill_(50.0)
+        ln, rn = model.normalise(left), model.normalise(right)
+        _, fl, fr = model.cost_volume(ln, rn)
+        features = model.aggregation(*_aggregation_inputs(model, ln, rn))
+        head = model.head(features[0])  # the U-Net's 1/8 output comes first
+        window = local_correlation(fl.conv3, fr.conv3, head / 8, 2)  # cosines at d/8 + k, k = −2 … 2
+        offset = (torch.softmax(50.0 * window, 1) * torch.arange(-2.0, 3.0).view(1, -1, 1, 1)).sum(1, keepdim=True)
+        expected = torch.relu(head + 8 * offset)
+        torch.testing.assert_close(model.pipeline(ln, rn)[0][3], expected, rtol=1e-5, atol=1e-4)
+
+
+def _aggregation_inputs(model, left, right):
+    volume, fl, _ = model.cost_volume(left, right)
+    return volume, fl.conv2, fl.conv1, left
+
+
+def test_reinit_restores_a_step_that_moves_nothing():
+    from ninet.train.reinit import reinitialise
+
+    step = WindowMatch(radius=2, feature_ch=4, width=0.25)
+    with torch.no_grad():
+        for p in step.parameters():
+            p.add_(1.0)
+    reinitialise(torch.nn.ModuleDict({"window_match": step}), ["window_match"])
+    assert step.sharpness.item() == 10.0
+    cost, image, features = torch.rand(1, 5, 3, 4), torch.rand(1, 3, 3, 4), torch.rand(1, 4, 3, 4)
+    assert torch.equal(step(cost, image, features), torch.zeros(1, 1, 3, 4))
