@@ -156,8 +156,10 @@ class NINet(nn.Module):
         """Whether scale ``scale`` has a window match (:mod:`ninet.models.window_match`)."""
         return self.window_match is not None and f"s{scale}" in self.window_match
 
-    def match(self, s: int, d: torch.Tensor, views, image: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
-        """d (B, 1, H_s, W_s, full-resolution pixels) moved by scale s's window match, read at d."""
+    def match(self, s: int, d: torch.Tensor, views: tuple[torch.Tensor, torch.Tensor], image: torch.Tensor,
+              features: torch.Tensor) -> torch.Tensor:  # fmt: skip
+        """d (B, 1, H_s, W_s, full-resolution pixels) moved by scale s's window match, read at d in
+        ``views`` (:meth:`LocalCost.views`)."""
         return residual_update(d, self.window_match[f"s{s}"](self.local_cost.window(views, d, s), image, features), s)
 
     def normalise(self, image: torch.Tensor) -> torch.Tensor:
@@ -209,8 +211,8 @@ class NINet(nn.Module):
     ) -> tuple[list[torch.Tensor], list[torch.Tensor] | None, list[torch.Tensor] | None, list[torch.Tensor] | None]:
         """:meth:`forward_padded` and the disparities the confidences rate: ``[d_0 … d_3]``, normals,
         confidences, and ``[d̂_0 … d̂_3]`` or None, d̂_s the disparity entering scale s's propagation
-        (after the coarse window match at s = 3; the head's input, so the one whose error c_s is trained on). ``entering``: as
-        :meth:`forward`'s.
+        (after the coarse window match at s = 3; the confidence head's input, so the one whose error c_s
+        is trained on). ``entering``: as :meth:`forward`'s.
         """
         left_pyr = [downsample_image(left, s) for s in range(4)]
         right_pyr = [downsample_image(right, s) for s in range(4)]
@@ -231,9 +233,8 @@ class NINet(nn.Module):
                 d = entering(s, d)  # teacher forcing (training): some samples enter at the target plus noise
             il, ir = left_pyr[s], right_pyr[s]
             normal = [normals[s]] if normals is not None else []
-            views = self.local_cost.views(fl, fr, s) if self.local_cost is not None and (s <= 2 or self.matches(s)) else None
             if s == 3 and self.matches(3):  # the head's regression read against the 1/8 features' match
-                d = self.match(s, d, views, il, features[s])
+                d = self.match(3, d, self.local_cost.views(fl, fr, 3), il, features[3])
             if self.propagation is not None:
                 error = warped_error(il, ir, d, s)
                 rated[s] = d
@@ -244,6 +245,7 @@ class NINet(nn.Module):
             if s <= 2:
                 error = warped_error(il, ir, d, s)
                 query = concat([il, ir, scale_pixels(d, s), error, *normal])
+                views = self.local_cost.views(fl, fr, s) if self.local_cost is not None else None
                 cost = self.local_cost.window(views, d, s) if views is not None else None
                 d = residual_update(d, self.residual[f"s{s}"](query, features[s], cost), s)
                 if self.matches(s):  # the window read again at d_s, as a match

@@ -13,10 +13,11 @@ with C the cosine window at the stage's output (:func:`ninet.models.local_cost.l
 the left image and the decoder features. Δ and g start at zero, so a step added to a trained model
 leaves its output unchanged; training opens the gate where reading the window lowers the loss.
 
-``coarse_window_match`` puts the same step at 1/8, on the regression of the disparity head, over a window
-of the encoder's 1/8 features (conv3, the ones the correlation reads): there r pixels reach 8r full-resolution pixels, past the finer
-windows' reach (``docs/diagnosis.md``: the plain winner of that window alone brings 21 points more of
-Middlebury's pixels within 4 px, and loses on DrivingStereo, so the gate has to choose).
+``coarse_window_match`` puts the same step at 1/8, on the regression of the disparity head, over a
+window of the encoder's 1/8 features (conv3, the ones the correlation reads): there r pixels reach 8r
+full-resolution pixels, past the finer windows' reach (``docs/diagnosis.md``: the plain winner of that
+window alone brings 21 points more of Middlebury's pixels within 4 px, and loses on DrivingStereo, so
+the gate has to choose).
 """
 
 from __future__ import annotations

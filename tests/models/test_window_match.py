@@ -107,18 +107,13 @@ def test_the_coarse_match_reads_the_head_against_the_1_8_window():
         coarse.gate.bias.fill_(1.0)
         coarse.sharpness.fill_(50.0)
         ln, rn = model.normalise(left), model.normalise(right)
-        _, fl, fr = model.cost_volume(ln, rn)
-        features = model.aggregation(*_aggregation_inputs(model, ln, rn))
+        volume, fl, fr = model.cost_volume(ln, rn)
+        features = model.aggregation(volume, fl.conv2, fl.conv1, ln)
         head = model.head(features[0])  # the U-Net's 1/8 output comes first
         window = local_correlation(fl.conv3, fr.conv3, head / 8, 2)  # cosines at d/8 + k, k = −2 … 2
         offset = (torch.softmax(50.0 * window, 1) * torch.arange(-2.0, 3.0).view(1, -1, 1, 1)).sum(1, keepdim=True)
         expected = torch.relu(head + 8 * offset)
         torch.testing.assert_close(model.pipeline(ln, rn)[0][3], expected, rtol=1e-5, atol=1e-4)
-
-
-def _aggregation_inputs(model, left, right):
-    volume, fl, _ = model.cost_volume(left, right)
-    return volume, fl.conv2, fl.conv1, left
 
 
 def test_reinit_restores_a_step_that_moves_nothing():
