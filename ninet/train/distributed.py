@@ -114,14 +114,19 @@ def broadcast_object(obj: Any, d: Dist) -> Any:
     return box[0]
 
 
+# Fragments of the messages gloo and NCCL raise when a peer is gone: a timeout on a send or receive ("Timed out
+# waiting …ms for recv operation"), a pair closed for a hung peer ("Application timeout caused pair closure", raised
+# from inside DDP's buffer broadcast) or a socket the peer closed.
+PEER_LOST_MESSAGES = ("timed out", "timeout", "pair closure", "connection closed", "closed by peer",
+                      "connection reset", "broken pipe")  # fmt: skip
+
+
 def lost_peer(exc: BaseException) -> bool:
     """Whether ``exc`` is a collective that failed because a peer died, hung past the timeout or closed its socket."""
     if isinstance(exc, getattr(dist, "DistError", ())):
         return True
     text = str(exc).lower()
-    return isinstance(exc, RuntimeError) and any(
-        k in text for k in ("timed out", "connection closed", "connection reset", "broken pipe")
-    )
+    return isinstance(exc, RuntimeError) and any(k in text for k in PEER_LOST_MESSAGES)
 
 
 def barrier(d: Dist) -> None:

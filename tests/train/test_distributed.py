@@ -226,3 +226,23 @@ def test_a_bad_loss_on_one_rank_is_skipped_by_every_rank(tmp_path):
     assert all(torch.equal(w0[k], w1[k]) for k in w0)
     skipped = [r for r in _rows(Path(ranks[0]["run_dir"])) if r.get("event") == "skipped"]
     assert [(r["step"], r["reason"]) for r in skipped] == [(2, "non-finite loss")]
+
+
+@pytest.mark.parametrize(
+    "message, lost",
+    [
+        # gloo's messages for a hung or dead peer; the first is what rank 0 raised in CI when rank 1 was stopped
+        ("Application timeout caused pair closure", True),
+        ("[../third_party/gloo/gloo/transport/tcp/pair.cc:534] Connection closed by peer [127.0.0.1]:4242", True),
+        ("[../third_party/gloo/gloo/transport/tcp/unbound_buffer.cc:81] Timed out waiting 10000ms for recv operation to complete", True),
+        ("[../third_party/gloo/gloo/transport/tcp/pair.cc:589] Read error [127.0.0.1]: Connection reset by peer", True),
+        # errors of the step itself are not a lost peer
+        ("CUDA out of memory. Tried to allocate 2.00 GiB", False),
+        ("The size of tensor a (64) must match the size of tensor b (32) at non-singleton dimension 3", False),
+    ],
+)
+def test_lost_peer_recognises_the_collectives_failures_and_nothing_else(message, lost):
+    from ninet.train.distributed import lost_peer
+
+    assert lost_peer(RuntimeError(message)) is lost
+    assert lost_peer(ValueError(message)) is False
