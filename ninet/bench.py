@@ -130,6 +130,7 @@ def run_bench(
     compile_mode: str | None = None,
     profile: bool = False,
     progress=None,
+    overrides: dict[str, Any] | None = None,
 ) -> tuple[BenchResult, list[dict[str, Any]] | None]:
     """Time ``NetworkPredictor.predict`` (uint8 arrays in, NumPy disparity/normals/confidence out) ``repeats`` times.
 
@@ -140,6 +141,8 @@ def run_bench(
         compile_mode: None, "default" or "reduce-overhead" (CUDA graphs) for ``torch.compile``.
         profile: also return the top operators of one extra profiled call.
         progress: optional callable(done, total) for a progress bar.
+        overrides: config fields that keep the weights (``--set``, e.g. ``window_match_steps``), for a
+            checkpoint or the bundled model; the result's ``weights`` names them.
 
     Raises:
         ConfigError: bad repeats/warmup/size, an unknown device or precision, ``threads`` < 1, no CUDA.
@@ -161,11 +164,15 @@ def run_bench(
     # never tiled: a pair that does not fit is refused (DataError) rather than timed as something else
     options = {"device": device, "precision": precision, "threads": threads, "compile_mode": compile_mode, "tile": "off"}
     if checkpoint is not None:
-        weights, predictor = str(checkpoint), NetworkPredictor.from_checkpoint(checkpoint, **options)
+        weights, predictor = str(checkpoint), NetworkPredictor.from_checkpoint(checkpoint, None, overrides, **options)
     elif bundled_variant() == (config.name, config.width):
-        weights, predictor = "bundled default", NetworkPredictor.from_checkpoint(None, **options)
+        weights, predictor = "bundled default", NetworkPredictor.from_checkpoint(None, None, overrides, **options)
+    elif overrides:
+        raise ConfigError(f"--set {', '.join(overrides)}: sets a checkpoint's options; {variant} {width} has no weights here")
     else:
         weights, predictor = "untrained", NetworkPredictor.untrained(variant, width=width, **options)
+    if overrides:
+        weights += " with " + ", ".join(f"{k}={v}" for k, v in overrides.items())
     config = predictor.model.config
     predictor.plan(height, width_px)  # the size guard, before the pair is even rendered
     left, right = _bench_pair(height, width_px)

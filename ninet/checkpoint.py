@@ -100,6 +100,9 @@ def _config(path: str | Path, meta: dict[str, Any], overrides: dict[str, Any]) -
     try:
         return NINetConfig.from_stored({**meta["config"], **overrides})
     except (ConfigError, TypeError) as exc:
+        if overrides:
+            given = ", ".join(f"{k}={v}" for k, v in overrides.items())
+            raise CheckpointError(f"{path}: its config with {given} is not valid ({exc})") from None
         raise CheckpointError(f"{path}: config in the checkpoint is not valid here ({exc})") from None
 
 
@@ -229,7 +232,13 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu", **over
 
     meta = read_metadata(path)
     model = NINet(_config(path, meta, overrides))
-    load_weights(model, path, device)
+    try:
+        load_weights(model, path, device)
+    except CheckpointError as exc:
+        if not overrides:
+            raise
+        given = ", ".join(f"{k}={v}" for k, v in overrides.items())
+        raise CheckpointError(f"{exc}: {given} changes the weights, only options that keep them apply here") from None
     return model.to(device).eval(), meta
 
 
@@ -295,3 +304,23 @@ def average_checkpoints(sources: list[str | Path], target: str | Path, **info: A
     if stored:  # every source exported at a lower precision (export_checkpoint): say so, as it does
         meta["stored_dtype"] = str(max(stored, key=lambda d: torch.finfo(d).bits)).replace("torch.", "")
     return _write(target, averaged, meta)
+
+
+def set_options(source: str | Path, target: str | Path, **overrides: Any) -> Path:
+    """Copy a checkpoint with config options that keep its weights changed (e.g. ``window_match_steps``):
+    the same tensors, the config it now describes, and ``options_set`` recording what changed from what.
+
+    Raises:
+        CheckpointError: an option that is unknown, invalid with the rest of the config, or changes the
+            weights (the copy is loaded as :func:`load_checkpoint` would, before anything is written).
+        DataError: ``target`` cannot be written, or is ``source``.
+    """
+    from ninet.io.files import check_output_file
+
+    target = check_output_file(target, (".safetensors",), "checkpoint")
+    if target.resolve() == Path(source).resolve():
+        raise DataError(f"{target}: is the checkpoint to copy; write the copy elsewhere")
+    model, meta = load_checkpoint(source, **overrides)
+    changed = {k: {"from": meta["config"].get(k), "to": v} for k, v in overrides.items()}
+    meta = {**meta, "config": model.config.to_dict(), "options_set": [*meta.get("options_set", []), changed]}
+    return _write(target, read_tensors(source), meta)

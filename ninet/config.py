@@ -34,6 +34,7 @@ MAX_DISP_LIMIT = 2048
 MAX_PROPAGATION_ITERATIONS = 64
 MAX_DYNAMIC_KERNEL = 31
 MAX_LOCAL_COST_RADIUS = 16
+MAX_WINDOW_MATCH_STEPS = 16
 AFFINITY_NORMALISATIONS = ("paper", "nlspn")
 ATTENTION_MAPS = ("spatial", "channel")
 #: what the 1/8 correlation reads: the encoder's features as they are, or domain-normalised (DSMNet)
@@ -119,6 +120,10 @@ class NINetConfig:
     #: the same match at 1/8 on the head's d_3, over a window of the encoder's 1/8 features (conv3, which the
     #: correlation reads), before NDP: reaches ±8r full-resolution pixels, the finer windows ±4r at most [R]
     coarse_window_match: bool = False
+    #: how often each scale's window match is applied, shared weights, as "n_0,n_1,n_2,n_3" (scales 0…3):
+    #: each step re-reads the window at the moved disparity, a fixed-point iteration towards the match
+    #: the step points at (RAFT-Stereo's repeated lookup). Changes no weight shape [R]
+    window_match_steps: str = "1,1,1,1"
 
     def __post_init__(self) -> None:
         if self.propagation not in PROPAGATIONS:
@@ -149,6 +154,10 @@ class NINetConfig:
         for key in ("window_match", "coarse_window_match"):
             if getattr(self, key) and not self.local_cost_radius:
                 raise ConfigError(f"{key} reads the local cost window: it needs local_cost_radius > 0")
+        for s, n in enumerate(self.window_match_step_counts):
+            if n > 1 and not (self.coarse_window_match if s == 3 else self.window_match):
+                needs = "coarse_window_match" if s == 3 else "window_match"
+                raise ConfigError(f"window_match_steps repeats scale {s}'s window match: it needs {needs} = true")
         for key in ("affinity_eps", "affinity_gamma"):
             if not 0.0 < getattr(self, key) < math.inf:
                 raise ConfigError(f"{key} must be a positive finite number, got {getattr(self, key)}")
@@ -159,6 +168,20 @@ class NINetConfig:
     @property
     def width_multiplier(self) -> float:
         return width_multiplier(self.width)
+
+    @property
+    def window_match_step_counts(self) -> tuple[int, int, int, int]:
+        """:attr:`window_match_steps` as (n_0, n_1, n_2, n_3); ConfigError unless four integers in 1…16."""
+        try:
+            counts = tuple(int(part) for part in self.window_match_steps.split(","))
+        except ValueError:
+            counts = ()
+        if len(counts) != 4 or not all(1 <= n <= MAX_WINDOW_MATCH_STEPS for n in counts):
+            raise ConfigError(
+                f"window_match_steps must be four integers in 1…{MAX_WINDOW_MATCH_STEPS}, one per scale 0…3"
+                f" (e.g. '8,1,2,1'), got '{self.window_match_steps}'"
+            )
+        return counts  # type: ignore[return-value]
 
     @property
     def normal_gain(self) -> float:

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import json
-from typing import Annotated, Any
+from typing import Annotated, Any, Optional
 
 import typer
 from rich.console import Console
 
-from ninet.errors import DataError
+from ninet.errors import ConfigError, DataError
 
 console = Console(soft_wrap=True)  # paths and specs stay on one line, copyable
 err_console = Console(stderr=True, soft_wrap=True)
@@ -62,3 +62,29 @@ Precision = Annotated[
     ),
 ]
 Device = Annotated[str, typer.Option(help="auto | cpu | cuda | cuda:N.", callback=_check_device)]
+
+
+def parse_assignments(items: list[str], option: str = "--set") -> dict[str, object]:
+    """``["a=1", "b=true", "c=nlspn"]`` → ``{"a": 1, "b": True, "c": "nlspn"}``: JSON scalars, else text."""
+    import json
+
+    values: dict[str, object] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"{option} '{item}': expected KEY=VALUE")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        if isinstance(value, (list, dict)) or value is None:
+            raise ConfigError(f"{option} '{item}': VALUE must be a number, true/false or text")
+        values[key.strip()] = value
+    return values
+
+
+#: ``--set`` of infer and eval: config options that keep the checkpoint's weights
+KeepWeightsSetOption = Annotated[Optional[list[str]], typer.Option("--set", help=(
+    "KEY=VALUE, repeatable: a config option that keeps the checkpoint's weights, e.g. window_match_steps=1,1,1,1"
+    " (the bundled model at about half the CPU time, less precise) or propagation_iterations=2."
+))]  # fmt: skip

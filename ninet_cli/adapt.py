@@ -16,7 +16,7 @@ import typer
 
 from ninet.errors import ConfigError
 from ninet.train.config import SELECT_METRICS, TrainConfig
-from ninet_cli._util import Device, Precision
+from ninet_cli._util import Device, Precision, parse_assignments
 from ninet_cli.train import (
     AugmentOption,
     EmaOption,
@@ -29,7 +29,6 @@ from ninet_cli.train import (
     ValCountOption,
     WarmupOption,
     given_options,
-    parse_assignments,
     parse_crop,
     parse_loss_weights,
     parse_lr_scale,

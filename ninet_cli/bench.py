@@ -10,7 +10,17 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from ninet.errors import ConfigError
-from ninet_cli._util import Device, Precision, console, err_console, parse_size, plural, print_json
+from ninet_cli._util import (
+    Device,
+    KeepWeightsSetOption,
+    Precision,
+    console,
+    err_console,
+    parse_assignments,
+    parse_size,
+    plural,
+    print_json,
+)
 
 
 def bench_command(
@@ -27,6 +37,7 @@ def bench_command(
     cuda_graphs: Annotated[bool, typer.Option("--cuda-graphs", help="torch.compile mode reduce-overhead (CUDA).")] = False,
     profile: Annotated[bool, typer.Option("--profile", help="Print the top operators of one call.")] = False,
     json_output: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
+    set_: KeepWeightsSetOption = None,
 ) -> None:
     """Median end-to-end inference latency, spread, throughput, peak memory and % of measured peak GFLOP/s."""
     from ninet.bench import run_bench
@@ -41,6 +52,7 @@ def bench_command(
             variant, width, parse_size(size), precision, device, repeats, warmup,
             str(checkpoint) if checkpoint else None, threads, mode, profile,
             progress=lambda done, total: bar.update(task, completed=done),
+            overrides=parse_assignments(set_) if set_ else None,
         )  # fmt: skip
     if json_output:
         print_json({**result.to_dict(), "profile": rows})

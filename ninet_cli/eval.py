@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from ninet_cli._util import Device, Precision, console, err_console, plural, print_json
+from ninet_cli._util import Device, KeepWeightsSetOption, Precision, console, err_console, parse_assignments, plural, print_json
 
 if TYPE_CHECKING:
     from rich.table import Table
@@ -131,6 +131,7 @@ def eval_command(
         str | None,
         typer.Option(help="Run this method too (sgbm) on the same pairs, side by side; implies --breakdown."),
     ] = None,
+    set_: KeepWeightsSetOption = None,
     breakdown_png: Annotated[
         Path | None,
         typer.Option(
@@ -154,6 +155,7 @@ def eval_command(
         "device": device,
         "limit": limit,
         "border_px": border_px,
+        "overrides": parse_assignments(set_) if set_ else None,
     }
     breakdown = breakdown or compare is not None or breakdown_png is not None
     methods = [method, *([compare] if compare is not None else [])]

@@ -10,20 +10,24 @@ from typing import Annotated, Optional
 import typer
 from rich.markup import escape
 
-from ninet.errors import DataError
-from ninet_cli._util import Device, Precision, console, err_console, plural
+from ninet.errors import ConfigError, DataError
+from ninet_cli._util import Device, KeepWeightsSetOption, Precision, console, err_console, parse_assignments, plural
 
 
 def open_infer_predictor(checkpoint: Path | None, onnx: Path | None, variant: str | None, device: str, precision: str,
-                         max_disp: float | None, tile: str = "auto"):  # fmt: skip
+                         max_disp: float | None, tile: str = "auto", overrides: dict | None = None):  # fmt: skip
     """The options' predictor: ``--onnx`` FILE, ``--checkpoint`` (default: the bundled model), or with
-    ``--variant`` alone an untrained model of that variant; ``--variant`` otherwise checks the file's."""
+    ``--variant`` alone an untrained model of that variant; ``--variant`` otherwise checks the file's.
+    ``overrides`` (``--set``): config options that keep a checkpoint's weights."""
     from ninet.predict import NetworkPredictor, open_predictor
 
     if onnx is None and checkpoint is None and variant is not None:
+        if overrides:
+            raise ConfigError(f"--set {', '.join(overrides)}: sets a checkpoint's options; --variant alone has none")
         return NetworkPredictor.untrained(variant, device=device, precision=precision, max_disp=max_disp, tile=tile)
     method = "onnx" if onnx is not None else "network"
-    return open_predictor(method, checkpoint, onnx, variant, device=device, precision=precision, max_disp=max_disp, tile=tile)
+    return open_predictor(method, checkpoint, onnx, variant, device=device, precision=precision, max_disp=max_disp,
+                          tile=tile, overrides=overrides)  # fmt: skip
 
 
 def infer_command(
@@ -46,6 +50,7 @@ def infer_command(
              " predicting it, from the loaded weights every time (0: off).", min=0,
     )] = 0,  # fmt: skip
     adapt_lr: Annotated[float, typer.Option(help="Adam's learning rate of --adapt.")] = 5e-5,
+    set_: KeepWeightsSetOption = None,
 ) -> None:
     """Predict disparity (disp.npy/.png, disp_kitti.png), normals and confidence at the input's exact size.
 
@@ -58,7 +63,8 @@ def infer_command(
 
     pairs = find_pairs(left, right, left_glob, right_glob)
     check_output_folder(out, [name for name, _, _ in pairs])
-    predictor = open_infer_predictor(checkpoint, onnx, variant, device, precision, max_disp, tile)
+    overrides = parse_assignments(set_) if set_ else None
+    predictor = open_infer_predictor(checkpoint, onnx, variant, device, precision, max_disp, tile, overrides)
     if adapt:
         from ninet.train.pair_adaptation import AdaptingPredictor
 

@@ -13,7 +13,7 @@ from ninet.errors import ConfigError, DataError
 from ninet.registry import DEFAULT_VARIANT
 from ninet.train.config import DEFAULT_STEPS, PRESETS, SELECT_METRICS, TrainConfig
 from ninet_cli._progress import TrainingProgress
-from ninet_cli._util import Device, Precision, console, err_console, parse_size, plural
+from ninet_cli._util import Device, Precision, console, err_console, parse_assignments, parse_size, plural
 
 #: exit code of a run stopped by consecutive bad steps (distinct from 1, a crash, and 2, bad input)
 DIVERGED_EXIT = 3
@@ -69,25 +69,6 @@ def given_options(ctx: typer.Context) -> dict[str, str]:
         if source is not None and source.name in ("COMMANDLINE", "ENVIRONMENT"):
             given[param.name] = param.opts[0]
     return given
-
-
-def parse_assignments(items: list[str], option: str = "--set") -> dict[str, object]:
-    """``["a=1", "b=true", "c=nlspn"]`` → ``{"a": 1, "b": True, "c": "nlspn"}``: JSON scalars, else text."""
-    import json
-
-    values: dict[str, object] = {}
-    for item in items:
-        key, sep, text = item.partition("=")
-        if not sep or not key.strip():
-            raise ConfigError(f"{option} '{item}': expected KEY=VALUE")
-        try:
-            value = json.loads(text)
-        except json.JSONDecodeError:
-            value = text
-        if isinstance(value, (list, dict)) or value is None:
-            raise ConfigError(f"{option} '{item}': VALUE must be a number, true/false or text")
-        values[key.strip()] = value
-    return values
 
 
 def parse_crop(text: str, option: str = "--crop") -> tuple[int, int]:

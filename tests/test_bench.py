@@ -55,6 +55,7 @@ def test_cli_json_has_the_documented_keys(capsys):
     (["--precision", "fp8"], "'fp8' is not one of"),
     (["--threads", "0"], "--threads 0: must be at least 1"),
     (["--size", "20000x20000"], "20000×20000: the pair needs ≈"),
+    (["--set", "propagation_iterations=2"], "--set propagation_iterations: sets a checkpoint's options; baseline lite has no"),
 ])  # fmt: skip
 def test_bad_arguments_exit_2_with_one_line(args, message, capsys):
     if message == "CUDA" and __import__("torch").cuda.is_available():
@@ -70,3 +71,18 @@ def test_the_library_refuses_what_the_cli_refuses():
     for kwargs, match in (({"precision": "fp8"}, "--precision fp8"), ({"device": "tpu"}, "--device tpu"), ({"threads": 0}, "--threads 0")):
         with pytest.raises(ConfigError, match=match):
             run_bench("baseline", "lite", (64, 64), repeats=1, warmup=0, **{"precision": "fp32", "device": "cpu", **kwargs})
+
+
+def test_set_times_a_checkpoint_with_the_option(tmp_path):
+    import ninet
+
+    torch = __import__("torch")
+    torch.manual_seed(0)
+    model = ninet.create_model("arl-ndp", width=0.125, local_cost_radius=2, window_match=True)
+    checkpoint = ninet.save_checkpoint(tmp_path / "wm.safetensors", model)
+    once, _ = run_bench(checkpoint=str(checkpoint), size=(64, 64), precision="fp32", device="cpu", repeats=1, warmup=0)
+    thrice, _ = run_bench(checkpoint=str(checkpoint), size=(64, 64), precision="fp32", device="cpu", repeats=1, warmup=0,
+                          overrides={"window_match_steps": "3,1,1,1"})  # fmt: skip
+    assert thrice.weights == f"{checkpoint} with window_match_steps=3,1,1,1"
+    assert thrice.model_gflops == pytest.approx(forward_gflops(model.config.replace(window_match_steps="3,1,1,1"), 64, 64))
+    assert thrice.model_gflops > once.model_gflops  # two more full-resolution matches are counted

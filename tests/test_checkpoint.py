@@ -204,3 +204,23 @@ def test_average_of_an_fp16_export_and_a_training_checkpoint_is_float32(tmp_path
     average_checkpoints([half, half], tmp_path / "both16.safetensors")  # all fp16: stays fp16, and says so
     assert read_tensors(tmp_path / "both16.safetensors")[key].dtype == torch.float16
     assert read_metadata(tmp_path / "both16.safetensors")["stored_dtype"] == "float16"
+
+
+def test_set_options_copies_the_weights_under_a_config_that_keeps_them(tmp_path):
+    from ninet.checkpoint import load_checkpoint, set_options
+
+    torch.manual_seed(0)
+    model = ninet.create_model("arl-ndp", width=0.125, max_disp=64, local_cost_radius=2, window_match=True)
+    source = ninet.save_checkpoint(tmp_path / "a.safetensors", model, step=7)
+    copy = set_options(source, tmp_path / "b.safetensors", window_match_steps="4,1,2,1")
+    stored, tensors = read_metadata(copy), read_tensors(copy)
+    assert stored["config"]["window_match_steps"] == "4,1,2,1" and stored["step"] == 7
+    assert stored["options_set"] == [{"window_match_steps": {"from": "1,1,1,1", "to": "4,1,2,1"}}]
+    assert all(torch.equal(tensors[k], v) for k, v in read_tensors(source).items())
+    loaded, _ = load_checkpoint(copy)  # describes itself: no override needed
+    assert loaded.config == model.config.replace(window_match_steps="4,1,2,1")
+    with pytest.raises(CheckpointError, match="width=0.25 changes the weights"):
+        set_options(source, tmp_path / "c.safetensors", width=0.25)
+    with pytest.raises(DataError, match="is the checkpoint to copy"):
+        set_options(source, source, window_match_steps="2,1,1,1")
+    assert not (tmp_path / "c.safetensors").exists()

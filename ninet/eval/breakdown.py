@@ -363,11 +363,11 @@ def evaluate_breakdown(
 
     Args:
         spec: a dataset spec (:mod:`ninet.data.spec`).
-        methods: ``"network"`` and/or ``"sgbm"``, in table order; ``options["checkpoint"]`` goes to the network only.
+        methods: ``"network"`` and/or ``"sgbm"``, in table order; ``options["checkpoint"]`` and ``["overrides"]`` go to the network only.
         examples: how many of the first images to keep for the picture.
         progress: ``progress(done, total)`` over all the methods' pairs.
         **options: the rest of :func:`~ninet.eval.run.evaluate`'s arguments (``checkpoint``, ``split``,
-            ``max_disp``, ``precision``, ``device``, ``limit``, ``border_px``).
+            ``max_disp``, ``precision``, ``device``, ``limit``, ``border_px``, ``overrides``).
 
     Returns:
         A :class:`BreakdownRun`.
@@ -385,7 +385,7 @@ def evaluate_breakdown(
         step = None
         if progress is not None:
             step = lambda done, total, i=i: progress(i * total + done, len(methods) * total)  # noqa: E731
-        opts = {**options, "checkpoint": options.get("checkpoint") if method == "network" else None}
+        opts = {**options, **{k: options.get(k) if method == "network" else None for k in ("checkpoint", "overrides")}}
         reports[method] = evaluate(spec, method=method, progress=step, observe=accumulator, **opts)
         breakdowns[method] = accumulator.compute()
         for j, example in enumerate(accumulator.examples):  # the same pairs, in the same order, for every method

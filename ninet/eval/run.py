@@ -130,6 +130,7 @@ def evaluate(
     progress: Callable[[int, int], None] | None = None,
     border_px: int = BORDER_PX,
     observe: Callable[[Any, torch.Tensor, torch.Tensor], None] | None = None,
+    overrides: dict[str, Any] | None = None,
 ) -> EvalReport:
     """Run ``method`` on every pair of ``spec``'s evaluation split and measure it (§13).
 
@@ -149,6 +150,8 @@ def evaluate(
         observe: called as ``observe(sample, pred, evaluated)`` for each evaluated pair: the
             :class:`~ninet.data.sample.StereoSample`, its prediction (1, H, W) px and the evaluated
             pixels (1, H, W) bool (e.g. :class:`ninet.eval.breakdown.BreakdownAccumulator`).
+        overrides: network only: config fields that keep the checkpoint's weights (e.g.
+            ``{"window_match_steps": "1,1,1,1"}``); the report's checkpoint names them.
 
     Returns:
         An :class:`~ninet.eval.report.EvalReport`: totals per region and one row per evaluated image.
@@ -168,6 +171,8 @@ def evaluate(
     check_precision(precision)
     if method == "sgbm" and checkpoint is not None:
         raise ConfigError(f"--checkpoint {checkpoint}: method sgbm runs OpenCV SGBM, not a checkpoint (use --method network)")
+    if method == "sgbm" and overrides:
+        raise ConfigError(f"--set {', '.join(overrides)}: method sgbm has no network config (use --method network)")
     if limit is not None and limit < 1:
         raise ConfigError(f"--limit {limit}: must be at least 1")
     if max_disp is not None and not max_disp > 0:
@@ -176,7 +181,7 @@ def evaluate(
         raise ConfigError(f"--border-px {border_px}: must be at least 0")
     started = time.perf_counter()
     if method == "network":
-        predictor = open_predictor("network", checkpoint, device=device, precision=precision)
+        predictor = open_predictor("network", checkpoint, device=device, precision=precision, overrides=overrides)
     else:
         from ninet.runtime import resolve_device
 

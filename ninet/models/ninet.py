@@ -159,8 +159,10 @@ class NINet(nn.Module):
     def match(self, s: int, d: torch.Tensor, views: tuple[torch.Tensor, torch.Tensor], image: torch.Tensor,
               features: torch.Tensor) -> torch.Tensor:  # fmt: skip
         """d (B, 1, H_s, W_s, full-resolution pixels) moved by scale s's window match, read at d in
-        ``views`` (:meth:`LocalCost.views`)."""
-        return residual_update(d, self.window_match[f"s{s}"](self.local_cost.window(views, d, s), image, features), s)
+        ``views`` (:meth:`LocalCost.views`), n_s times (``window_match_steps``), each read at the moved d."""
+        for _ in range(self.config.window_match_step_counts[s]):
+            d = residual_update(d, self.window_match[f"s{s}"](self.local_cost.window(views, d, s), image, features), s)
+        return d
 
     def normalise(self, image: torch.Tensor) -> torch.Tensor:
         """ImageNet mean/std normalisation (§0) of (B, 3, H, W) RGB in [0, 1]."""

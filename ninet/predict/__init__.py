@@ -13,6 +13,7 @@ filled). ``infer``, ``eval``, ``bench`` and the pseudo-label jobs use them throu
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from ninet.errors import ConfigError, OnnxError
 from ninet.io.prediction import Prediction
@@ -28,7 +29,8 @@ METHODS = ("network", "onnx", "sgbm")
 def open_predictor(method: str = "network", checkpoint: str | Path | None = None, onnx: str | Path | None = None,
                    variant: str | None = None, device: str = "auto", precision: str = "auto",
                    max_disp: float | None = None, threads: int | None = None,
-                   compile_mode: str | None = None, tile: str | tuple[int, int] = "auto") -> Predictor:  # fmt: skip
+                   compile_mode: str | None = None, tile: str | tuple[int, int] = "auto",
+                   overrides: dict[str, Any] | None = None) -> Predictor:  # fmt: skip
     """The predictor of ``method``.
 
     Args:
@@ -46,6 +48,8 @@ def open_predictor(method: str = "network", checkpoint: str | Path | None = None
         compile_mode: ``torch.compile`` mode for the network (None: eager).
         tile: network only: "auto", "off" or (H, W) tile cores for pairs too large for the memory
             (:mod:`ninet.predict.tiling`).
+        overrides: network only: config fields that keep the checkpoint's weights (e.g.
+            ``window_match_steps``, ``propagation_iterations``; :meth:`NetworkPredictor.from_checkpoint`).
 
     Raises:
         ConfigError: unknown method, device or precision name, options of another backend, no CUDA,
@@ -60,6 +64,8 @@ def open_predictor(method: str = "network", checkpoint: str | Path | None = None
     check_precision(precision)
     if method != "network" and tile != "auto":
         raise ConfigError(f"--tile {tile}: tiling is for the network backend, not {method}")
+    if method != "network" and overrides:
+        raise ConfigError(f"--set {', '.join(overrides)}: config options are for the network backend, not {method}")
     if method == "onnx":
         if onnx is None:
             raise ConfigError("method onnx needs the ONNX file")
@@ -71,8 +77,8 @@ def open_predictor(method: str = "network", checkpoint: str | Path | None = None
         if checkpoint is not None or variant is not None:
             raise ConfigError(f"--checkpoint/--variant {checkpoint or variant}: SGBM has no checkpoint or variant (method sgbm)")
         return SGBMPredictor(max_disp)
-    return NetworkPredictor.from_checkpoint(checkpoint, variant, device=device, precision=precision, max_disp=max_disp,
-                                            threads=threads, compile_mode=compile_mode, tile=tile)  # fmt: skip
+    return NetworkPredictor.from_checkpoint(checkpoint, variant, overrides, device=device, precision=precision,
+                                            max_disp=max_disp, threads=threads, compile_mode=compile_mode, tile=tile)  # fmt: skip
 
 
 def _check_onnx_options(onnx: Path, checkpoint: str | Path | None, device: str, precision: str) -> None:

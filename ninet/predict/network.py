@@ -7,6 +7,7 @@ whose forward pass would not fit the memory runs in tiles (:mod:`ninet.predict.t
 from __future__ import annotations
 
 import time
+from typing import Any
 from importlib import resources
 from pathlib import Path
 
@@ -103,12 +104,14 @@ class NetworkPredictor:
 
     @classmethod
     def from_checkpoint(cls, checkpoint: str | Path | None = None, variant: str | None = None,
-                        **options) -> "NetworkPredictor":  # fmt: skip
+                        overrides: dict[str, Any] | None = None, **options) -> "NetworkPredictor":  # fmt: skip
         """The model of a ninet ``.safetensors`` checkpoint (None: the bundled default model).
 
         Args:
             checkpoint: the file, or None.
             variant: if given, the checkpoint must hold this variant.
+            overrides: config fields that keep the weights, e.g. ``{"window_match_steps": "1,1,1,1"}``
+                (faster, the default model's v12 path) or ``propagation_iterations``; named in the source.
             **options: the constructor's ``device``, ``precision``, ``max_disp``, ``threads``, ``compile_mode``, ``tile``.
 
         Raises:
@@ -117,10 +120,13 @@ class NetworkPredictor:
         from ninet.checkpoint import load_checkpoint
 
         path = Path(checkpoint) if checkpoint is not None else default_checkpoint()
-        model, meta = load_checkpoint(path)
+        model, meta = load_checkpoint(path, **(overrides or {}))
         if variant is not None and meta["variant"] != variant:
             raise CheckpointError(f"{path}: holds variant '{meta['variant']}', not the requested '{variant}'")
-        return cls(model, describe_checkpoint(path, meta), **options)
+        source = describe_checkpoint(path, meta)
+        if overrides:
+            source += f" with {', '.join(f'{k}={v}' for k, v in overrides.items())}"
+        return cls(model, source, **options)
 
     @classmethod
     def untrained(cls, variant: str, width: str | float = "lite", **options) -> "NetworkPredictor":

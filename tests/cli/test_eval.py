@@ -76,11 +76,31 @@ def test_the_title_names_the_network_and_its_checkpoint(monkeypatch, capsys, fix
     assert "network" in title and "tiny.safetensors" in title and "variant baseline" in title and "fp32 on cpu" in title
 
 
+def test_set_evaluates_the_checkpoint_with_the_option_and_names_it(monkeypatch, capsys, fixtures, tmp_path):
+    import ninet
+
+    torch.manual_seed(0)
+    model = ninet.create_model("arl-ndp", width=0.125)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(torch.randn_like(p) * 0.01)  # off the zero-initialised affinities, so NDP moves the disparity
+    checkpoint = ninet.save_checkpoint(tmp_path / "tiny.safetensors", model)
+    spec = f"middlebury:{fixtures / 'middlebury2001_2003' / 'tsukuba'}"
+    reports = {}
+    for iterations in (1, 3):
+        args = [spec, "--checkpoint", str(checkpoint), "--json", "--set", f"propagation_iterations={iterations}"]
+        assert run_cli(monkeypatch, args) == 0
+        reports[iterations] = json.loads(capsys.readouterr().out)
+    assert reports[3]["checkpoint"].endswith("with propagation_iterations=3")
+    assert reports[1]["epe"] != reports[3]["epe"]  # NDP ran three times
+
+
 @pytest.mark.parametrize("args, fragment", [
     (["--method", "sgbm", "--checkpoint", "model.safetensors"], "method sgbm runs OpenCV SGBM, not a checkpoint"),
     (["--method", "sgbm", "--precision", "fp8"], "'fp8' is not one of"),
     (["--method", "sgbm", "--device", "tpu"], "'tpu' is not auto, cpu, cuda"),
     (["--method", "magic"], "known methods: network, sgbm"),
+    (["--method", "sgbm", "--set", "propagation_iterations=2"], "--set propagation_iterations: method sgbm has no network"),
 ])  # fmt: skip
 def test_nonsense_options_are_refused_in_one_line(monkeypatch, capsys, fixtures, tmp_path, args, fragment):
     spec = f"middlebury:{fixtures / 'middlebury2001_2003' / 'tsukuba'}"

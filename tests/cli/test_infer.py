@@ -116,6 +116,10 @@ def pair(tmp_path):
     ("--max-disp", "0", "must be a positive number"),
     ("--tile", "10x10", "--tile 10x10"),
     ("--tile", "big", "expected auto, off or HxW"),
+    ("--set", "nonsense=1", "with nonsense=1 is not valid (unknown option(s) nonsense"),
+    ("--set", "window_match_steps=2,1,1,1", "repeats scale 0's window match: it needs window_match = true"),
+    ("--set", "local_cost_radius=2", "local_cost_radius=2 changes the weights, only options that keep them apply here"),
+    ("--set", "propagation_iterations", "--set 'propagation_iterations': expected KEY=VALUE"),
 ])  # fmt: skip
 def test_bad_options_are_refused_before_the_network_runs(pair, tiny_checkpoint, capsys, option, value, fragment):
     left, right, out = pair
@@ -192,3 +196,29 @@ def test_a_pair_too_large_for_the_memory_is_tiled_or_refused(pair, tiny_checkpoi
     monkeypatch.setattr(memory, "_meminfo_available", lambda: None)  # unreadable: no guard
     assert main([*base, "--tile", "64x64"]) == 0
     assert "note: 70×37 needs ≈" in capsys.readouterr().err and np.load(out / "disp.npy").shape == (37, 70)
+
+
+def test_set_runs_the_checkpoint_with_options_that_keep_its_weights(tmp_path):
+    import torch
+
+    from ninet.io.image import read_image
+
+    torch.manual_seed(0)
+    model = ninet.create_model("arl-ndp", width=0.125, max_disp=64, local_cost_radius=2, window_match=True)
+    with torch.no_grad():
+        for stage in model.window_match.values():
+            stage.gate.bias.fill_(1.0)  # open: each repeat moves the disparity
+    checkpoint = ninet.save_checkpoint(tmp_path / "wm.safetensors", model)
+    _pair(tmp_path / "in", "a", size=(40, 72))
+    left, right = tmp_path / "in/left/a.png", tmp_path / "in/right/a.png"
+    base = ["infer", str(left), str(right), "--checkpoint", str(checkpoint), "--precision", "fp32"]
+    assert main([*base, "-o", str(tmp_path / "once")]) == 0
+    assert main([*base, "-o", str(tmp_path / "thrice"), "--set", "window_match_steps=3,1,1,1"]) == 0
+    once, thrice = np.load(tmp_path / "once/disp.npy"), np.load(tmp_path / "thrice/disp.npy")
+    repeated = ninet.create_model(model.config.replace(window_match_steps="3,1,1,1"))  # the reference: same weights
+    repeated.load_state_dict(model.state_dict())
+    as_tensor = lambda p: torch.from_numpy(read_image(p)).permute(2, 0, 1)[None].float() / 255  # noqa: E731
+    with torch.no_grad():
+        expected = repeated.eval()(as_tensor(left), as_tensor(right)).disparity[0, 0].numpy()
+    np.testing.assert_allclose(thrice, expected, atol=1e-3)
+    assert np.abs(thrice - once).max() > 1e-2

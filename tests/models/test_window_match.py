@@ -127,3 +127,45 @@ def test_reinit_restores_a_step_that_moves_nothing():
     assert step.sharpness.item() == 10.0
     cost, image, features = torch.rand(1, 5, 3, 4), torch.rand(1, 3, 3, 4), torch.rand(1, 4, 3, 4)
     assert torch.equal(step(cost, image, features), torch.zeros(1, 1, 3, 4))
+
+
+def test_repeated_coarse_steps_reread_the_window_at_the_moved_disparity():
+    import ninet
+    from ninet.models.local_cost import local_correlation
+
+    model = ninet.create_model("arl-ndp", max_disp=64, local_cost_radius=2, coarse_window_match=True,
+                               window_match_steps="1,1,1,3").eval()  # fmt: skip
+    model.propagation = None  # d_3 as the match leaves it
+    coarse = model.window_match["s3"]
+    left, right = shifted_pair()
+    with torch.no_grad():
+        coarse.gate.bias.fill_(0.7)
+        coarse.sharpness.fill_(50.0)
+        ln, rn = model.normalise(left), model.normalise(right)
+        volume, fl, fr = model.cost_volume(ln, rn)
+        expected = model.head(model.aggregation(volume, fl.conv2, fl.conv1, ln)[0])
+        for _ in range(3):  # d ← ReLU(d + 8 · g · Σ p_k k), the window read afresh at each d
+            window = local_correlation(fl.conv3, fr.conv3, expected / 8, 2)
+            offset = (torch.softmax(50.0 * window, 1) * torch.arange(-2.0, 3.0).view(1, -1, 1, 1)).sum(1, keepdim=True)
+            expected = torch.relu(expected + 8 * 0.7 * offset)
+        torch.testing.assert_close(model.pipeline(ln, rn)[0][3], expected, rtol=1e-5, atol=1e-4)
+
+
+def test_window_match_steps_keep_the_weights_and_are_checked(tmp_path):
+    from ninet.checkpoint import load_checkpoint
+
+    model, path = perturbed_checkpoint(tmp_path / "m.safetensors", local_cost_radius=2, window_match=True)
+    repeated, _ = load_checkpoint(path, window_match_steps="4,1,2,1")  # a strict load: no weight changes shape
+    assert repeated.config.window_match_step_counts == (4, 1, 2, 1) and not grows(model.config, repeated.config)
+    left, right = shifted_pair()
+    with torch.no_grad():
+        for stage in (model.window_match["s0"], repeated.window_match["s0"]):
+            stage.gate.bias.fill_(1.0)
+        assert not torch.equal(repeated(left, right).disparity, model(left, right).disparity)
+    for bad in ("1,1,1", "0,1,1,1", "1,1,1,17", "a,b,c,d"):
+        with pytest.raises(ConfigError, match=f"window_match_steps must be four integers in 1…16.*got '{bad}'"):
+            NINetConfig(window_match_steps=bad)
+    with pytest.raises(ConfigError, match="repeats scale 3's window match: it needs coarse_window_match = true"):
+        NINetConfig(local_cost_radius=2, window_match=True, window_match_steps="1,1,1,2")
+    with pytest.raises(ConfigError, match="repeats scale 0's window match: it needs window_match = true"):
+        NINetConfig(window_match_steps="2,1,1,1")
