@@ -16,6 +16,8 @@ from torch import nn
 
 from ninet.models.blocks import scale_pixels, upsample2
 from ninet.models.encoder import Features
+from ninet.models.kernels import unit_correlation as fused_unit_correlation
+from ninet.models.kernels import use_fused
 from ninet.models.warp import full_precision, warp_right_to_left
 from ninet.shapes import check_shapes
 
@@ -46,6 +48,9 @@ def local_correlation(left: torch.Tensor, right: torch.Tensor, disparity: torch.
 def unit_correlation(left_unit: torch.Tensor, right_unit: torch.Tensor, disparity: torch.Tensor, radius: int) -> torch.Tensor:
     """:func:`local_correlation` of features already at unit length (:func:`unit_features`)."""
     check_shapes(left=(left_unit, "B C H W"), right=(right_unit, "B C H W"), disparity=(disparity, "B 1 H W"))
+    fusable = left_unit.dtype in (torch.float32, torch.float64) and right_unit.dtype == left_unit.dtype
+    if fusable and use_fused(left_unit, right_unit, disparity):  # the C++ kernel (ninet.models.kernels): same values
+        return fused_unit_correlation(left_unit, right_unit, disparity, radius)
     k = 2 * radius + 1  # the only size named: a traced (ONNX) graph follows any B, H and W
     offsets = torch.arange(-radius, radius + 1, dtype=torch.float32, device=disparity.device).view(1, k, 1, 1, 1)
     shifted = (full_precision(disparity).detach().unsqueeze(1) + offsets).flatten(0, 1)  # (B·K, 1, H, W)

@@ -14,7 +14,7 @@ import torch
 from torch import nn
 
 from ninet.errors import NinetError
-from ninet.models import deform_conv, kernels, propagation, warp
+from ninet.models import deform_conv, kernels, local_cost, propagation, warp
 from ninet.models.kernels import loader
 from tests.models.test_propagation import naive_propagate
 
@@ -223,6 +223,57 @@ def test_warp_gradcheck_fp64():
     right = torch.rand(2, 2, 3, 8, dtype=torch.float64)
     disparity = 0.3 + 2.5 * torch.rand(2, 1, 3, 8, dtype=torch.float64)
     assert torch.autograd.gradcheck(kernels.warp_right_to_left, leaves(right, disparity))
+
+
+# -- the local cost window ----------------------------------------------------------------------------
+
+
+def window_inputs(b=2, c=5, h=4, w=17, dtype=torch.float32):
+    left = local_cost.unit_features(torch.randn(b, c, h, w, dtype=dtype)).to(dtype)
+    right = local_cost.unit_features(torch.randn(b, c, h, w, dtype=dtype)).to(dtype)
+    return left, right, 6 * torch.randn(b, 1, h, w, dtype=dtype)  # offsets past both borders
+
+
+@pytest.mark.parametrize("radius", [0, 3])
+def test_window_values_and_gradients_match_reference(reference, radius, threads):
+    left, right, disparity = window_inputs()
+    ref_in, fused_in = leaves(left, right), leaves(left, right)
+    want = reference(local_cost.unit_correlation, *ref_in, disparity, radius)
+    got = kernels.unit_correlation(*fused_in, disparity, radius)
+    assert got.shape == (2, 2 * radius + 1, 4, 17) and got.dtype == want.dtype
+    torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-5)
+    for g, r in zip(grads(got, fused_in), grads(want, ref_in)):
+        torch.testing.assert_close(g, r, rtol=1e-4, atol=1e-4)
+
+
+def test_window_equals_the_per_pixel_loop_and_the_model_path_takes_it():
+    left, right, disparity = window_inputs(b=1, c=3, h=2, w=9)
+    disparity[0, 0, 0, 0] = float("nan")  # reads the last column, as the warp does
+    got = local_cost.unit_correlation(left, right, disparity, 2)  # dispatches to the kernel here
+    for y in range(2):
+        for x in range(9):
+            for j, k in enumerate(range(-2, 3)):
+                d = float(disparity[0, 0, y, x])
+                pos = 8.0 if d != d else min(max(x - (d + k), 0.0), 8.0)
+                x0 = int(pos // 1)
+                fx = pos - x0
+                x1 = min(x0 + 1, 8)
+                sampled = (1 - fx) * right[0, :, y, x0] + fx * right[0, :, y, x1]
+                want = float((left[0, :, y, x] * sampled).sum())
+                assert float(got[0, j, y, x]) == pytest.approx(want, abs=1e-5)
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
+def test_window_bad_disparity_matches_reference(reference, bad):
+    left, right, disparity = window_inputs(b=1)
+    disparity[0, 0, 1, 2:5] = bad
+    want = reference(local_cost.unit_correlation, left, right, disparity, 2)
+    torch.testing.assert_close(kernels.unit_correlation(left, right, disparity, 2), want)
+
+
+def test_window_gradcheck_fp64():
+    left, right, disparity = window_inputs(b=2, c=2, h=3, w=8, dtype=torch.float64)
+    assert torch.autograd.gradcheck(lambda l, r: kernels.unit_correlation(l, r, disparity, 2), leaves(left, right))
 
 
 @pytest.fixture(params=[1, 3], ids=["1-thread", "3-threads"])

@@ -1,8 +1,8 @@
-"""Fused CPU kernels (a C++ extension) for the sampling stages: DCNv2 columns, NDP propagation, the warp.
+"""Fused CPU kernels (a C++ extension) for the sampling stages: DCNv2 columns, NDP propagation, the warp, the cost window.
 
 Each op is a ``torch.autograd.Function`` with a C++ forward and backward, equal to the reference
 PyTorch functions of :mod:`ninet.models.deform_conv`, :mod:`ninet.models.propagation` and
-:mod:`ninet.models.warp` up to rounding. Those stay the reference, the fallback (no compiler, a failed
+:mod:`ninet.models.warp` and :mod:`ninet.models.local_cost` up to rounding. Those stay the reference, the fallback (no compiler, a failed
 build, ``NINET_KERNELS=0``) and the path traced for ONNX export: :func:`use_fused` decides per call.
 """
 
@@ -14,9 +14,11 @@ from ninet.models.kernels.deform import deform_conv2d
 from ninet.models.kernels.loader import available, enabled, extension, reason
 from ninet.models.kernels.propagate import propagate
 from ninet.models.kernels.warp import warp_right_to_left
+from ninet.models.kernels.window import unit_correlation
 
 __all__ = [
-    "available", "deform_conv2d", "enabled", "extension", "propagate", "reason", "use_fused", "warp_right_to_left",
+    "available", "deform_conv2d", "enabled", "extension", "propagate", "reason", "unit_correlation", "use_fused",
+    "warp_right_to_left",
 ]
 
 #: dtypes the kernels read (bf16 feature maps under autocast, float32 offsets and maps, float64 for gradcheck)

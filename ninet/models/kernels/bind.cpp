@@ -15,6 +15,9 @@ std::vector<at::Tensor> propagate_backward(const at::Tensor& grad_out, const at:
                                            const at::Tensor& aff, const at::Tensor& off, double floor);
 at::Tensor warp(const at::Tensor& right, const at::Tensor& disp);
 std::vector<at::Tensor> warp_backward(const at::Tensor& grad_out, const at::Tensor& right, const at::Tensor& disp);
+at::Tensor window(const at::Tensor& left, const at::Tensor& right, const at::Tensor& disp, int64_t radius);
+std::vector<at::Tensor> window_backward(const at::Tensor& grad_out, const at::Tensor& left, const at::Tensor& right,
+                                        const at::Tensor& disp, int64_t radius);
 }  // namespace ninet_kernels
 
 PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
@@ -25,4 +28,6 @@ PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
   m.def("propagate_backward", &ninet_kernels::propagate_backward);
   m.def("warp", &ninet_kernels::warp, "right-to-left warp by disparity, border padding");
   m.def("warp_backward", &ninet_kernels::warp_backward);
+  m.def("window", &ninet_kernels::window, "the local cost window: K dot products with the warped right row");
+  m.def("window_backward", &ninet_kernels::window_backward);
 }

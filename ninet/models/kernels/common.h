@@ -176,4 +176,35 @@ inline void check_input(const at::Tensor& t, const char* name, at::ScalarType dt
   TORCH_CHECK(t.is_contiguous(), name, " must be contiguous");
 }
 
+// Border padding along a row (the warp and the cost window): column x0 and weight fx of x1 = x0 + 1 (x1 == W
+// reads 0); grad = whether the position moves with d. As grid_sample(border, align_corners=True) with
+// ninet's normalise_grid: a NaN position reads the last column, a clipped one has no gradient.
+template <typename A>
+struct Column {
+  int64_t x0;
+  A fx;
+  bool has_x1, grad;
+};
+
+template <typename A>
+inline Column<A> border_column(A pos, int64_t W) {
+  bool grad = true;
+  if (W == 1) {  // grid_sample maps every coordinate of a size-1 axis to 0
+    pos = A(0);
+    grad = false;
+  } else if (std::isnan(pos)) {
+    pos = A(W - 1);
+    grad = false;
+  } else if (pos < A(0)) {
+    pos = A(0);
+    grad = false;
+  } else if (pos > A(W - 1)) {
+    pos = A(W - 1);
+    grad = false;
+  }
+  const A x0f = std::floor(pos);
+  const int64_t x0 = static_cast<int64_t>(x0f);
+  return {x0, pos - x0f, x0 + 1 < W, grad};
+}
+
 }  // namespace ninet_kernels

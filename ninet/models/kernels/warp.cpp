@@ -10,35 +10,6 @@
 namespace ninet_kernels {
 namespace {
 
-// Column x0 and weight fx of x1 = x0 + 1 (x1 == W reads 0); grad = whether the position moves with d.
-template <typename A>
-struct Column {
-  int64_t x0;
-  A fx;
-  bool has_x1, grad;
-};
-
-template <typename A>
-inline Column<A> border_column(A pos, int64_t W) {
-  bool grad = true;
-  if (W == 1) {  // grid_sample maps every coordinate of a size-1 axis to 0
-    pos = A(0);
-    grad = false;
-  } else if (std::isnan(pos)) {
-    pos = A(W - 1);
-    grad = false;
-  } else if (pos < A(0)) {
-    pos = A(0);
-    grad = false;
-  } else if (pos > A(W - 1)) {
-    pos = A(W - 1);
-    grad = false;
-  }
-  const A x0f = std::floor(pos);
-  const int64_t x0 = static_cast<int64_t>(x0f);
-  return {x0, pos - x0f, x0 + 1 < W, grad};
-}
-
 template <typename in_t>
 void warp_kernel(const in_t* right, const acc_type<in_t>* disp, acc_type<in_t>* out, int64_t B, int64_t C,
                  int64_t H, int64_t W, const int64_t* st) {
