@@ -95,24 +95,27 @@ def test_growing_refuses_a_second_change_of_the_weights_shapes():
         grows(stored, stored.replace(window_match=True, width=0.5))  # the wider layers would load zero-padded
 
 
-def test_the_coarse_match_reads_the_head_against_the_1_8_window():
+@pytest.mark.parametrize("steps, gate", [(1, 1.0), (3, 0.7)], ids=["one-step", "three-steps"])
+def test_the_coarse_match_reads_the_head_against_the_1_8_window(steps, gate):
     import ninet
     from ninet.models.local_cost import local_correlation
 
-    model = ninet.create_model("arl-ndp", max_disp=64, local_cost_radius=2, coarse_window_match=True).eval()
+    model = ninet.create_model("arl-ndp", max_disp=64, local_cost_radius=2, coarse_window_match=True,
+                               window_match_steps=f"1,1,1,{steps}").eval()  # fmt: skip
     model.propagation = None  # d_3 as the match leaves it
     coarse = model.window_match["s3"]
     left, right = shifted_pair()
     with torch.no_grad():
-        coarse.gate.bias.fill_(1.0)
+        coarse.gate.bias.fill_(gate)
         coarse.sharpness.fill_(50.0)
         ln, rn = model.normalise(left), model.normalise(right)
         volume, fl, fr = model.cost_volume(ln, rn)
         features = model.aggregation(volume, fl.conv2, fl.conv1, ln)
-        head = model.head(features[0])  # the U-Net's 1/8 output comes first
-        window = local_correlation(fl.conv3, fr.conv3, head / 8, 2)  # cosines at d/8 + k, k = −2 … 2
-        offset = (torch.softmax(50.0 * window, 1) * torch.arange(-2.0, 3.0).view(1, -1, 1, 1)).sum(1, keepdim=True)
-        expected = torch.relu(head + 8 * offset)
+        expected = model.head(features[0])  # the U-Net's 1/8 output comes first
+        for _ in range(steps):  # d ← ReLU(d + 8 · g · Σ p_k k), the window read afresh at each d
+            window = local_correlation(fl.conv3, fr.conv3, expected / 8, 2)  # cosines at d/8 + k, k = −2 … 2
+            offset = (torch.softmax(50.0 * window, 1) * torch.arange(-2.0, 3.0).view(1, -1, 1, 1)).sum(1, keepdim=True)
+            expected = torch.relu(expected + 8 * gate * offset)
         torch.testing.assert_close(model.pipeline(ln, rn)[0][3], expected, rtol=1e-5, atol=1e-4)
 
 
@@ -127,28 +130,6 @@ def test_reinit_restores_a_step_that_moves_nothing():
     assert step.sharpness.item() == 10.0
     cost, image, features = torch.rand(1, 5, 3, 4), torch.rand(1, 3, 3, 4), torch.rand(1, 4, 3, 4)
     assert torch.equal(step(cost, image, features), torch.zeros(1, 1, 3, 4))
-
-
-def test_repeated_coarse_steps_reread_the_window_at_the_moved_disparity():
-    import ninet
-    from ninet.models.local_cost import local_correlation
-
-    model = ninet.create_model("arl-ndp", max_disp=64, local_cost_radius=2, coarse_window_match=True,
-                               window_match_steps="1,1,1,3").eval()  # fmt: skip
-    model.propagation = None  # d_3 as the match leaves it
-    coarse = model.window_match["s3"]
-    left, right = shifted_pair()
-    with torch.no_grad():
-        coarse.gate.bias.fill_(0.7)
-        coarse.sharpness.fill_(50.0)
-        ln, rn = model.normalise(left), model.normalise(right)
-        volume, fl, fr = model.cost_volume(ln, rn)
-        expected = model.head(model.aggregation(volume, fl.conv2, fl.conv1, ln)[0])
-        for _ in range(3):  # d ← ReLU(d + 8 · g · Σ p_k k), the window read afresh at each d
-            window = local_correlation(fl.conv3, fr.conv3, expected / 8, 2)
-            offset = (torch.softmax(50.0 * window, 1) * torch.arange(-2.0, 3.0).view(1, -1, 1, 1)).sum(1, keepdim=True)
-            expected = torch.relu(expected + 8 * 0.7 * offset)
-        torch.testing.assert_close(model.pipeline(ln, rn)[0][3], expected, rtol=1e-5, atol=1e-4)
 
 
 def test_window_match_steps_keep_the_weights_and_are_checked(tmp_path):
