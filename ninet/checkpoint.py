@@ -321,6 +321,7 @@ def set_options(source: str | Path, target: str | Path, **overrides: Any) -> Pat
     if target.resolve() == Path(source).resolve():
         raise DataError(f"{target}: is the checkpoint to copy; write the copy elsewhere")
     model, meta = load_checkpoint(source, **overrides)
-    changed = {k: {"from": meta["config"].get(k), "to": v} for k, v in overrides.items()}
+    before = _config(source, meta, {}).to_dict()  # a field the stored config predates: the behaviour it had
+    changed = {k: {"from": before[k], "to": v} for k, v in overrides.items()}
     meta = {**meta, "config": model.config.to_dict(), "options_set": [*meta.get("options_set", []), changed]}
     return _write(target, read_tensors(source), meta)

@@ -224,3 +224,11 @@ def test_set_options_copies_the_weights_under_a_config_that_keeps_them(tmp_path)
     with pytest.raises(DataError, match="is the checkpoint to copy"):
         set_options(source, source, window_match_steps="2,1,1,1")
     assert not (tmp_path / "c.safetensors").exists()
+    from ninet.checkpoint import _write
+
+    old = read_metadata(source)
+    del old["config"]["window_match_steps"]  # a checkpoint from before the field: one step per scale
+    legacy = _write(tmp_path / "legacy.safetensors", read_tensors(source), old)
+    assert read_metadata(set_options(legacy, tmp_path / "d.safetensors", window_match_steps="2,1,1,1"))["options_set"] == [
+        {"window_match_steps": {"from": "1,1,1,1", "to": "2,1,1,1"}}
+    ]

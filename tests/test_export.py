@@ -62,7 +62,7 @@ def _crop(fixtures, pattern, views, y, x, h, w):
 
 def disparities_agree(a, b) -> bool:
     """Within 1e-3 px at 99.9 % of the pixels and 0.1 px at every one: the bundled model's repeated window
-    matches (window_match_steps) amplify onnxruntime's rounding at a few pixels in 10^4 (0.07 px measured)."""
+    matches (window_match_steps) amplify onnxruntime's rounding at a few pixels in 10^4 (0.015–0.07 px measured)."""
     difference = np.abs(a - b)
     return np.quantile(difference, 0.999) <= 1e-3 and difference.max() <= 0.1
 
