@@ -151,6 +151,7 @@ def run_bench(
     Returns:
         (:class:`BenchResult`, profile rows or None).
     """
+    from ninet.checkpoint import describe_options
     from ninet.models.complexity import forward_gflops
     from ninet.predict import NetworkPredictor, bundled_variant
     from ninet.registry import get_config
@@ -164,15 +165,15 @@ def run_bench(
     # never tiled: a pair that does not fit is refused (DataError) rather than timed as something else
     options = {"device": device, "precision": precision, "threads": threads, "compile_mode": compile_mode, "tile": "off"}
     if checkpoint is not None:
-        weights, predictor = str(checkpoint), NetworkPredictor.from_checkpoint(checkpoint, None, overrides, **options)
+        weights, predictor = str(checkpoint), NetworkPredictor.from_checkpoint(checkpoint, overrides=overrides, **options)
     elif bundled_variant() == (config.name, config.width):
-        weights, predictor = "bundled default", NetworkPredictor.from_checkpoint(None, None, overrides, **options)
+        weights, predictor = "bundled default", NetworkPredictor.from_checkpoint(None, overrides=overrides, **options)
     elif overrides:
         raise ConfigError(f"--set {', '.join(overrides)}: sets a checkpoint's options; {variant} {width} has no weights here")
     else:
         weights, predictor = "untrained", NetworkPredictor.untrained(variant, width=width, **options)
     if overrides:
-        weights += " with " + ", ".join(f"{k}={v}" for k, v in overrides.items())
+        weights += f" with {describe_options(overrides)}"
     config = predictor.model.config
     predictor.plan(height, width_px)  # the size guard, before the pair is even rendered
     left, right = _bench_pair(height, width_px)

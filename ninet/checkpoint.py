@@ -96,13 +96,17 @@ def read_config(path: str | Path, **overrides: Any) -> NINetConfig:
     return _config(path, read_metadata(path), overrides)
 
 
+def describe_options(overrides: dict[str, Any]) -> str:
+    """``{"a": 1, "b": "x"}`` → ``"a=1, b=x"``: config overrides as the reports and errors name them."""
+    return ", ".join(f"{k}={v}" for k, v in overrides.items())
+
+
 def _config(path: str | Path, meta: dict[str, Any], overrides: dict[str, Any]) -> NINetConfig:
     try:
         return NINetConfig.from_stored({**meta["config"], **overrides})
     except (ConfigError, TypeError) as exc:
         if overrides:
-            given = ", ".join(f"{k}={v}" for k, v in overrides.items())
-            raise CheckpointError(f"{path}: its config with {given} is not valid ({exc})") from None
+            raise CheckpointError(f"{path}: its config with {describe_options(overrides)} is not valid ({exc})") from None
         raise CheckpointError(f"{path}: config in the checkpoint is not valid here ({exc})") from None
 
 
@@ -237,8 +241,7 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu", **over
     except CheckpointError as exc:
         if not overrides:
             raise
-        given = ", ".join(f"{k}={v}" for k, v in overrides.items())
-        raise CheckpointError(f"{exc}: {given} changes the weights, only options that keep them apply here") from None
+        raise CheckpointError(f"{exc}: {describe_options(overrides)} changes the weights, only options that keep them apply here") from None
     return model.to(device).eval(), meta
 
 

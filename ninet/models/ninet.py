@@ -136,6 +136,7 @@ class NINet(nn.Module):
             }
         )
         match_scales = (3,) * config.coarse_window_match + (2, 1, 0) * config.window_match
+        self.match_steps = config.window_match_step_counts  # n_s, parsed once
         self.window_match: nn.ModuleDict | None = None
         if match_scales:
             self.window_match = nn.ModuleDict(
@@ -160,7 +161,7 @@ class NINet(nn.Module):
               features: torch.Tensor) -> torch.Tensor:  # fmt: skip
         """d (B, 1, H_s, W_s, full-resolution pixels) moved by scale s's window match, read at d in
         ``views`` (:meth:`LocalCost.views`), n_s times (``window_match_steps``), each read at the moved d."""
-        for _ in range(self.config.window_match_step_counts[s]):
+        for _ in range(self.match_steps[s]):
             d = residual_update(d, self.window_match[f"s{s}"](self.local_cost.window(views, d, s), image, features), s)
         return d
 

@@ -77,7 +77,7 @@ def open_predictor(method: str = "network", checkpoint: str | Path | None = None
         if checkpoint is not None or variant is not None:
             raise ConfigError(f"--checkpoint/--variant {checkpoint or variant}: SGBM has no checkpoint or variant (method sgbm)")
         return SGBMPredictor(max_disp)
-    return NetworkPredictor.from_checkpoint(checkpoint, variant, overrides, device=device, precision=precision,
+    return NetworkPredictor.from_checkpoint(checkpoint, variant, overrides=overrides, device=device, precision=precision,
                                             max_disp=max_disp, threads=threads, compile_mode=compile_mode, tile=tile)  # fmt: skip
 
 

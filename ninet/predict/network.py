@@ -117,7 +117,7 @@ class NetworkPredictor:
         Raises:
             CheckpointError: no such checkpoint (or no bundled default), one the loader rejects, another variant.
         """
-        from ninet.checkpoint import load_checkpoint
+        from ninet.checkpoint import describe_options, load_checkpoint
 
         path = Path(checkpoint) if checkpoint is not None else default_checkpoint()
         model, meta = load_checkpoint(path, **(overrides or {}))
@@ -125,7 +125,7 @@ class NetworkPredictor:
             raise CheckpointError(f"{path}: holds variant '{meta['variant']}', not the requested '{variant}'")
         source = describe_checkpoint(path, meta)
         if overrides:
-            source += f" with {', '.join(f'{k}={v}' for k, v in overrides.items())}"
+            source += f" with {describe_options(overrides)}"
         return cls(model, source, **options)
 
     @classmethod

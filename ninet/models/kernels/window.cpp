@@ -17,37 +17,46 @@ namespace {
 
 // The K border columns of one row: column (j, x) samples x − (d(x) + k), k = j − r, as the warp does
 // (the shifted disparity d + k first, in the accumulation type, as unit_correlation forms it).
+// Fills ``cols`` (K * W entries, one buffer per parallel task).
 template <typename A>
-std::vector<Column<A>> row_columns(const A* d, int64_t W, int64_t radius) {
+void row_columns(const A* d, int64_t W, int64_t radius, std::vector<Column<A>>& cols) {
   const int64_t K = 2 * radius + 1;
-  std::vector<Column<A>> cols(K * W);
   for (int64_t j = 0; j < K; ++j) {
     const A k = A(j - radius);
     for (int64_t x = 0; x < W; ++x) cols[j * W + x] = border_column<A>(A(x) - (d[x] + k), W);
   }
-  return cols;
+}
+
+// Calls ``body(b, y, cols)`` for every row (b, y) of the B×H rows in parallel, ``cols`` that row's K×W
+// border columns (one buffer per task).
+template <typename A, typename F>
+void for_each_row(const A* disp, int64_t B, int64_t C, int64_t H, int64_t W, int64_t radius, F&& body) {
+  const int64_t K = 2 * radius + 1;
+  at::parallel_for(0, B * H, row_grain(W * C * K), [&](int64_t begin, int64_t end) {
+    std::vector<Column<A>> cols(K * W);
+    for (int64_t row = begin; row < end; ++row) {
+      row_columns<A>(disp + row * W, W, radius, cols);
+      body(row / H, row % H, cols);
+    }
+  });
 }
 
 template <typename A>
 void window_kernel(const A* left, const A* right, const A* disp, A* out, int64_t B, int64_t C, int64_t H, int64_t W,
                    int64_t radius) {
   const int64_t K = 2 * radius + 1;
-  at::parallel_for(0, B * H, row_grain(W * C * K), [&](int64_t begin, int64_t end) {
-    for (int64_t row = begin; row < end; ++row) {
-      const int64_t b = row / H, y = row % H;
-      const std::vector<Column<A>> cols = row_columns<A>(disp + row * W, W, radius);
-      A* o = out + (b * K * H + y) * W;  // channel j of this row at o + j * H * W
-      for (int64_t j = 0; j < K; ++j) std::fill(o + j * H * W, o + j * H * W + W, A(0));
-      for (int64_t c = 0; c < C; ++c) {
-        const A* l = left + ((b * C + c) * H + y) * W;
-        const A* r = right + ((b * C + c) * H + y) * W;
-        for (int64_t j = 0; j < K; ++j) {
-          const Column<A>* col = cols.data() + j * W;
-          A* oj = o + j * H * W;
-          for (int64_t x = 0; x < W; ++x) {
-            const A r1 = col[x].has_x1 ? r[col[x].x0 + 1] : A(0);
-            oj[x] += l[x] * ((A(1) - col[x].fx) * r[col[x].x0] + col[x].fx * r1);
-          }
+  for_each_row<A>(disp, B, C, H, W, radius, [&](int64_t b, int64_t y, const std::vector<Column<A>>& cols) {
+    A* o = out + (b * K * H + y) * W;  // channel j of this row at o + j * H * W
+    for (int64_t j = 0; j < K; ++j) std::fill(o + j * H * W, o + j * H * W + W, A(0));
+    for (int64_t c = 0; c < C; ++c) {
+      const A* l = left + ((b * C + c) * H + y) * W;
+      const A* r = right + ((b * C + c) * H + y) * W;
+      for (int64_t j = 0; j < K; ++j) {
+        const Column<A>* col = cols.data() + j * W;
+        A* oj = o + j * H * W;
+        for (int64_t x = 0; x < W; ++x) {
+          const A r1 = col[x].has_x1 ? r[col[x].x0 + 1] : A(0);
+          oj[x] += l[x] * ((A(1) - col[x].fx) * r[col[x].x0] + col[x].fx * r1);
         }
       }
     }
@@ -59,27 +68,23 @@ template <typename A>
 void window_backward_kernel(const A* grad_out, const A* left, const A* right, const A* disp, A* grad_left,
                             A* grad_right, int64_t B, int64_t C, int64_t H, int64_t W, int64_t radius) {
   const int64_t K = 2 * radius + 1;
-  at::parallel_for(0, B * H, row_grain(W * C * K), [&](int64_t begin, int64_t end) {
-    for (int64_t row = begin; row < end; ++row) {
-      const int64_t b = row / H, y = row % H;
-      const std::vector<Column<A>> cols = row_columns<A>(disp + row * W, W, radius);
-      const A* g = grad_out + (b * K * H + y) * W;
-      for (int64_t c = 0; c < C; ++c) {
-        const int64_t offset = ((b * C + c) * H + y) * W;
-        const A* l = left + offset;
-        const A* r = right + offset;
-        A* gl = grad_left + offset;
-        A* gr = grad_right + offset;
-        for (int64_t j = 0; j < K; ++j) {
-          const Column<A>* col = cols.data() + j * W;
-          const A* gj = g + j * H * W;
-          for (int64_t x = 0; x < W; ++x) {
-            const A r1 = col[x].has_x1 ? r[col[x].x0 + 1] : A(0);
-            gl[x] += gj[x] * ((A(1) - col[x].fx) * r[col[x].x0] + col[x].fx * r1);
-            const A gx = gj[x] * l[x];
-            gr[col[x].x0] += (A(1) - col[x].fx) * gx;
-            if (col[x].has_x1) gr[col[x].x0 + 1] += col[x].fx * gx;
-          }
+  for_each_row<A>(disp, B, C, H, W, radius, [&](int64_t b, int64_t y, const std::vector<Column<A>>& cols) {
+    const A* g = grad_out + (b * K * H + y) * W;
+    for (int64_t c = 0; c < C; ++c) {
+      const int64_t offset = ((b * C + c) * H + y) * W;
+      const A* l = left + offset;
+      const A* r = right + offset;
+      A* gl = grad_left + offset;
+      A* gr = grad_right + offset;
+      for (int64_t j = 0; j < K; ++j) {
+        const Column<A>* col = cols.data() + j * W;
+        const A* gj = g + j * H * W;
+        for (int64_t x = 0; x < W; ++x) {
+          const A r1 = col[x].has_x1 ? r[col[x].x0 + 1] : A(0);
+          gl[x] += gj[x] * ((A(1) - col[x].fx) * r[col[x].x0] + col[x].fx * r1);
+          const A gx = gj[x] * l[x];
+          gr[col[x].x0] += (A(1) - col[x].fx) * gx;
+          if (col[x].has_x1) gr[col[x].x0 + 1] += col[x].fx * gx;
         }
       }
     }
