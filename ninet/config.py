@@ -35,6 +35,8 @@ MAX_PROPAGATION_ITERATIONS = 64
 MAX_DYNAMIC_KERNEL = 31
 MAX_LOCAL_COST_RADIUS = 16
 MAX_WINDOW_MATCH_STEPS = 16
+MAX_BAND_SGM_RADIUS = 64
+MAX_BAND_SGM_WINDOW = 31
 AFFINITY_NORMALISATIONS = ("paper", "nlspn")
 ATTENTION_MAPS = ("spatial", "channel")
 #: what the 1/8 correlation reads: the encoder's features as they are, or domain-normalised (DSMNet)
@@ -124,6 +126,14 @@ class NINetConfig:
     #: each step re-reads the window at the moved disparity, a fixed-point iteration towards the match
     #: the step points at (RAFT-Stereo's repeated lookup). Changes no weight shape [R]
     window_match_steps: str = "1,1,1,1"
+    #: r of the semi-global match of the images in the band round(d_0) ± r after the network, at inference
+    #: (:mod:`ninet.models.band_sgm`, Eq. B1–B3); 0 = none, the network's own disparity. No weights [R]
+    band_sgm_radius: int = 0
+    #: the odd side of its ZNCC box, pixels
+    band_sgm_window: int = 9
+    #: its SGM penalties for a change of 1 px (P1) and of more (P2), in 1 − ZNCC cost units
+    band_sgm_p1: float = 0.5
+    band_sgm_p2: float = 4.0
 
     def __post_init__(self) -> None:
         if self.propagation not in PROPAGATIONS:
@@ -158,6 +168,14 @@ class NINetConfig:
             if n > 1 and not (self.coarse_window_match if s == 3 else self.window_match):
                 needs = "coarse_window_match" if s == 3 else "window_match"
                 raise ConfigError(f"window_match_steps repeats scale {s}'s window match: it needs {needs} = true")
+        if not 0 <= self.band_sgm_radius <= MAX_BAND_SGM_RADIUS:
+            raise ConfigError(f"band_sgm_radius must be in 0…{MAX_BAND_SGM_RADIUS}, got {self.band_sgm_radius}")
+        if not 3 <= self.band_sgm_window <= MAX_BAND_SGM_WINDOW or self.band_sgm_window % 2 == 0:
+            raise ConfigError(f"band_sgm_window must be an odd integer in 3…{MAX_BAND_SGM_WINDOW}, got {self.band_sgm_window}")
+        if not 0.0 <= self.band_sgm_p1 <= self.band_sgm_p2 < math.inf:
+            raise ConfigError(
+                f"band_sgm_p1 and band_sgm_p2 must be finite with 0 ≤ p1 ≤ p2, got {self.band_sgm_p1} and {self.band_sgm_p2}"
+            )
         for key in ("affinity_eps", "affinity_gamma"):
             if not 0.0 < getattr(self, key) < math.inf:
                 raise ConfigError(f"{key} must be a positive finite number, got {getattr(self, key)}")

@@ -9,6 +9,7 @@ from torch import nn
 
 from ninet.config import NINetConfig
 from ninet.models.aggregation import AggregationUNet, DisparityHead
+from ninet.models.band_sgm import band_sgm
 from ninet.models.blocks import ResBlock, concat, downsample_image, scale_pixels, scaled, upsample2
 from ninet.models.confidence import ConfidenceHead
 from ninet.models.correlation import Correlation, domain_normalise
@@ -187,16 +188,25 @@ class NINet(nn.Module):
         disparities, normals, confidences, rated = self.pipeline(left_n, right_n, entering)
         crop = lambda maps: [padder.unpad(m, s) for s, m in enumerate(maps)] if maps else None
         disparities, normals, confidences, rated = crop(disparities), crop(normals), crop(confidences), crop(rated)
+        confidence = confidences[0] if confidences else None
+        if self.config.band_sgm_radius and not self.training:  # the images' own match in the band around d_0
+            disparities[0], confidence = self.band_match(left, right, disparities[0])
         return StereoOutput(
             disparity=disparities[0],
             disparities=disparities,
             normals=normals[0] if normals else None,
             normal_pyramid=normals,
             normal_gain=self.config.normal_gain,
-            confidence=confidences[0] if confidences else None,
+            confidence=confidence,
             confidence_pyramid=confidences,
             rated_disparities=rated,
         )
+
+    def band_match(self, left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """d_0 (B, 1, H, W) re-matched on the images (B, 3, H, W) in [0, 1] in the band round(d_0) ± r, and
+        the match's confidence (B, 1, H, W), which replaces c_0 (Eq. B1–B4)."""
+        c = self.config
+        return band_sgm(left, right, disparity, c.band_sgm_radius, c.band_sgm_window, c.band_sgm_p1, c.band_sgm_p2)
 
     # Disparities, confidences and every sampling grid stay float32 under bf16/fp16 autocast: a bf16
     # disparity of 150 px has a 1 px step, and a bf16 grid coordinate is off by ~W/256 pixels.

@@ -9,6 +9,7 @@ padded images only (:mod:`ninet.export`).
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,26 @@ from ninet.io.prediction import Prediction
 from ninet.predict.base import check_max_disp, check_pair, unit_float
 
 _INSTALL = "pip install 'ninet[onnx]'"
+
+
+def band_options(config: dict[str, Any]) -> dict[str, Any] | None:
+    """The band match's options (:func:`ninet.models.band_sgm.band_sgm`'s keywords) of an exported config, or None."""
+    if not config.get("band_sgm_radius"):
+        return None
+    return {key: config[f"band_sgm_{key}"] for key in ("radius", "window", "p1", "p2")}
+
+
+def band_match(left: np.ndarray, right: np.ndarray, disparity: np.ndarray,
+               options: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """(1, H, W) ``disparity`` re-matched on the (H, W, 3) views by :func:`ninet.models.band_sgm.band_sgm`,
+    and the match's (1, H, W) confidence."""
+    import torch
+
+    from ninet.models.band_sgm import band_sgm
+
+    views = [torch.from_numpy(unit_float(a).transpose(2, 0, 1)[None].copy()) for a in (left, right)]
+    matched, confidence = band_sgm(*views, torch.from_numpy(disparity[None].copy()), **options)
+    return matched[0].numpy(), confidence[0].numpy()
 
 
 def _require_onnxruntime():
@@ -93,6 +114,8 @@ class OnnxPredictor:
         if variant is not None and self.variant != variant:
             raise OnnxError(f"{self.path}: holds variant '{self.variant}', not the requested '{variant}'")
         self.device, self.precision, self.notice = "cpu", "fp32", None
+        #: the band match the source checkpoint's config runs after the network (not in the graph), or None
+        self.band = band_options(json.loads(self.metadata.get("config", "{}")))
 
     def run_padded(self, left: np.ndarray, right: np.ndarray) -> dict[str, np.ndarray]:
         """The raw graph: (B, 3, H, W) float32 in [0, 1], H and W multiples of ``multiple`` → outputs by name."""
@@ -108,12 +131,16 @@ class OnnxPredictor:
         l, r = (np.pad(unit_float(a).transpose(2, 0, 1)[None], pad, mode="edge") for a in (left, right))
         start = time.perf_counter()
         out = self.run_padded(l, r)
+        disparity = out["disparity"][0, :, :h, :w]
+        confidence = out["confidence"][0, :, :h, :w] if "confidence" in out else None
+        if self.band is not None:  # Eq. B1–B4 on the unpadded views, as NINet.forward runs it
+            disparity, confidence = band_match(left, right, disparity, self.band)
         seconds = time.perf_counter() - start
-        disparity = out["disparity"][0, 0, :h, :w]
+        disparity = disparity[0]
         if self.max_disp is not None:
             disparity = np.where(disparity <= self.max_disp, disparity, 0)
         normals = np.ascontiguousarray(out["normals"][0, :, :h, :w].transpose(1, 2, 0)) if "normals" in out else None
-        confidence = np.ascontiguousarray(out["confidence"][0, 0, :h, :w]) if "confidence" in out else None
+        confidence = np.ascontiguousarray(confidence[0]) if confidence is not None else None
         return Prediction(np.ascontiguousarray(disparity, dtype=np.float32), normals, confidence, seconds)
 
 
@@ -127,7 +154,8 @@ def sample_pair(height: int = 200, width: int = 300, seed: int = 2026) -> tuple[
 
 def compare_with_pytorch(onnx_path: str | Path, checkpoint: str | Path | None = None, left: np.ndarray | None = None,
                          right: np.ndarray | None = None, threads: int | None = None) -> dict[str, Any]:  # fmt: skip
-    """Max abs differences between the ONNX file on onnxruntime and the checkpoint on PyTorch fp32 CPU.
+    """Max abs differences between the ONNX file on onnxruntime and the checkpoint on PyTorch fp32 CPU, both
+    without the band match that follows the graph where the checkpoint's config has one.
 
     Args:
         onnx_path: the export.
@@ -144,7 +172,11 @@ def compare_with_pytorch(onnx_path: str | Path, checkpoint: str | Path | None = 
     if left is None or right is None:
         left, right = sample_pair()
     onnx_predictor = OnnxPredictor(onnx_path, threads=threads)
-    torch_predictor = NetworkPredictor.from_checkpoint(checkpoint, device="cpu", precision="fp32")
+    # the graph alone: the band match after it (band_sgm_radius) is the same PyTorch code on both sides, and it
+    # would turn the graph's rounding, where it moves round(d_0) across a half pixel, into whole-pixel differences
+    overrides = {"band_sgm_radius": 0} if onnx_predictor.band is not None else None
+    onnx_predictor.band = None
+    torch_predictor = NetworkPredictor.from_checkpoint(checkpoint, device="cpu", precision="fp32", overrides=overrides)
     onnx_predictor.predict(left, right)  # warm-up: onnxruntime allocates its arenas on the first call
     torch_predictor.predict(left, right)
     a, b = onnx_predictor.predict(left, right), torch_predictor.predict(left, right)

@@ -392,3 +392,27 @@ def test_a_finished_build_imports_without_a_compiler_or_the_lock(tmp_path):
     probe = "from ninet.models.kernels import loader; print(loader.available(), loader.reason())"
     done = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, timeout=120)
     assert done.stdout.split() == ["True", "None"], done.stderr
+
+
+@pytest.mark.parametrize("threads", [1, 3])
+def test_band_paths_equal_the_reference_and_the_pixel_loop(threads):
+    from ninet.models.band_sgm import semi_global_cost
+    from tests.models.test_band_sgm import naive_path
+
+    torch.manual_seed(9)
+    cost = torch.rand(2, 9, 13, 17) * 2
+    centre = torch.randint(4, 12, (2, 1, 13, 17)).float()  # jumps of up to 7 px, past a band of 9
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        fused = kernels.band_aggregate(cost, centre, 0.4, 2.0)
+    finally:
+        torch.set_num_threads(before)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("NINET_KERNELS", "0")
+        reference = semi_global_cost(cost, centre, 0.4, 2.0)
+    torch.testing.assert_close(fused, reference, rtol=1e-5, atol=1e-4)
+    c, d = cost[1].numpy(), centre[1, 0].long().numpy()
+    row = naive_path(c[:, 5], d[5], 0.4, 2.0) + naive_path(c[:, 5, ::-1], d[5, ::-1], 0.4, 2.0)[:, ::-1]  # by hand
+    column = naive_path(c[:, :, 8], d[:, 8], 0.4, 2.0) + naive_path(c[:, ::-1, 8], d[::-1, 8], 0.4, 2.0)[:, ::-1]
+    torch.testing.assert_close(fused[1, :, 5, 8], torch.from_numpy(row[:, 8] + column[:, 5]).float(), rtol=1e-5, atol=1e-4)

@@ -1,4 +1,5 @@
-"""Fused CPU kernels (a C++ extension) for the sampling stages: DCNv2 columns, NDP propagation, the warp, the cost window.
+"""Fused CPU kernels (a C++ extension) for the sampling stages: DCNv2 columns, NDP propagation, the warp, the cost
+window; and the band match's SGM paths (inference only, no backward).
 
 Each op is a ``torch.autograd.Function`` with a C++ forward and backward, equal to the reference
 PyTorch functions of :mod:`ninet.models.deform_conv`, :mod:`ninet.models.propagation` and
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 import torch
 
+from ninet.models.kernels.band import band_aggregate
 from ninet.models.kernels.deform import deform_conv2d
 from ninet.models.kernels.loader import available, enabled, extension, reason
 from ninet.models.kernels.propagate import propagate
@@ -17,7 +19,7 @@ from ninet.models.kernels.warp import warp_right_to_left
 from ninet.models.kernels.window import unit_correlation
 
 __all__ = [
-    "available", "deform_conv2d", "enabled", "extension", "propagate", "reason", "unit_correlation", "use_fused",
+    "available", "band_aggregate", "deform_conv2d", "enabled", "extension", "propagate", "reason", "unit_correlation", "use_fused",
     "warp_right_to_left",
 ]
 

@@ -18,6 +18,7 @@ std::vector<at::Tensor> warp_backward(const at::Tensor& grad_out, const at::Tens
 at::Tensor window(const at::Tensor& left, const at::Tensor& right, const at::Tensor& disp, int64_t radius);
 std::vector<at::Tensor> window_backward(const at::Tensor& grad_out, const at::Tensor& left, const at::Tensor& right,
                                         const at::Tensor& disp, int64_t radius);
+at::Tensor band_aggregate(const at::Tensor& cost, const at::Tensor& centre, double p1, double p2);
 }  // namespace ninet_kernels
 
 PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
@@ -30,4 +31,5 @@ PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
   m.def("warp_backward", &ninet_kernels::warp_backward);
   m.def("window", &ninet_kernels::window, "the local cost window: K dot products with the warped right row");
   m.def("window_backward", &ninet_kernels::window_backward);
+  m.def("band_aggregate", &ninet_kernels::band_aggregate, "the band match's four SGM paths, summed (Eq. B2)");
 }

@@ -40,7 +40,7 @@ ENV_SWITCH = "NINET_KERNELS"
 #: the environment variable that moves the build cache
 ENV_CACHE = "NINET_KERNELS_CACHE"
 SOURCE_DIR = Path(__file__).resolve().parent
-SOURCES = ("deform.cpp", "propagate.cpp", "warp.cpp", "window.cpp", "bind.cpp")
+SOURCES = ("deform.cpp", "propagate.cpp", "warp.cpp", "window.cpp", "band.cpp", "bind.cpp")
 HEADERS = ("common.h",)
 #: written into a build folder once its library has been built and loaded: the import needs no compiler
 DONE_STAMP = "built"
