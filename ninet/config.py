@@ -171,10 +171,13 @@ class NINetConfig:
         if not 0 <= self.band_sgm_radius <= MAX_BAND_SGM_RADIUS:
             raise ConfigError(f"band_sgm_radius must be in 0…{MAX_BAND_SGM_RADIUS}, got {self.band_sgm_radius}")
         if not 3 <= self.band_sgm_window <= MAX_BAND_SGM_WINDOW or self.band_sgm_window % 2 == 0:
-            raise ConfigError(f"band_sgm_window must be an odd integer in 3…{MAX_BAND_SGM_WINDOW}, got {self.band_sgm_window}")
+            raise ConfigError(
+                f"band_sgm_window must be an odd integer in 3…{MAX_BAND_SGM_WINDOW}, got {self.band_sgm_window}"
+            )
         if not 0.0 <= self.band_sgm_p1 <= self.band_sgm_p2 < math.inf:
             raise ConfigError(
-                f"band_sgm_p1 and band_sgm_p2 must be finite with 0 ≤ p1 ≤ p2, got {self.band_sgm_p1} and {self.band_sgm_p2}"
+                "band_sgm_p1 and band_sgm_p2 must be finite with 0 ≤ p1 ≤ p2,"
+                f" got {self.band_sgm_p1} and {self.band_sgm_p2}"
             )
         for key in ("affinity_eps", "affinity_gamma"):
             if not 0.0 < getattr(self, key) < math.inf:

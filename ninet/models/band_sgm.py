@@ -6,9 +6,9 @@ disparity is within a few pixels of the truth on most pixels and within 2 px on 
 matches and fails where the images are ambiguous. This step takes both: a zero-mean normalised
 cross-correlation (ZNCC) of the grey images at the 2r + 1 integer disparities around the network's
 rounded estimate c(p) (Eq. B1; each pixel of the w × w window is compared at its own c, so the
-window follows the network's surface, slanted where it is), aggregated along four scanline paths as in Hirschmüller's SGM (Eq. B2),
-with the band moving with c(p) from pixel to pixel, and the winner of the summed costs refined by a
-parabola (Eq. B3):
+window follows the network's surface, slanted where it is), aggregated along four scanline paths as in
+Hirschmüller's SGM (Eq. B2), with the band moving with c(p) from pixel to pixel, and the winner of the
+summed costs refined by a parabola (Eq. B3):
 
     C(p, k)   = 1 − ZNCC over q ∈ w(p) of (I_l(q), I_r(q − c(q) − k)),                  k = −r … r    (B1)
     L_r(p, k) = C(p, k) + min(L_r(q, k'), L_r(q, k' ± 1) + P1, min_j L_r(q, j) + P2) − min_j L_r(q, j),
@@ -18,15 +18,16 @@ parabola (Eq. B3):
 
 Eq. B4 is SGM's uniqueness: how much worse the best match away from the winner is. It replaces the network's
 confidence c_0, which rated the network's d_0 and not this one; on the validation sets the pixels it puts above
-0.5 have 0.13 (Middlebury 2005/2006) and 0.2 (DrivingStereo) times the bad-2 of the rest, where c_0's had 0.85
-and 1.03 (``docs/adaptation.md``, v14).
+0.5 have 0.14 (Middlebury 2005/2006) and 0.17 (DrivingStereo) times the bad-2 of the rest, where c_0's, rating
+this disparity, had 0.85 and 1.03 (``docs/adaptation.md``, v14).
 
 Outside the band the network's estimate bounds the search: SGBM's gross errors (wrong repeats,
 low texture) are mostly outside it. Candidates below disparity 0 cost :data:`IMPOSSIBLE`; those that
 fall off the right image's left edge are compared with its first column repeated, as the warp gives it
-(measured on the validation sets: a neutral cost of 1 there instead is 0.6 points of bad-2 worse). Nothing is learnt; it runs at inference only (:class:`ninet.models.ninet.NINet`),
-on float32 whatever the autocast, and changes no weight, so any checkpoint takes it
-(``--set band_sgm_radius=0`` gives the network's own output).
+(measured on the validation sets: a neutral cost of 1 there instead is 0.6 points of bad-2 worse).
+Nothing is learnt; it runs at inference only (:class:`ninet.models.ninet.NINet`), on float32 whatever
+the autocast, and changes no weight, so any checkpoint takes it (``--set band_sgm_radius=0`` gives the
+network's own output).
 """
 
 from __future__ import annotations
@@ -68,7 +69,9 @@ def box_mean(x: torch.Tensor, window: int) -> torch.Tensor:
     return F.avg_pool2d(rows, (window, 1), stride=1, padding=(half, 0), count_include_pad=False)
 
 
-def zncc_band_cost(left: torch.Tensor, right: torch.Tensor, centre: torch.Tensor, radius: int, window: int) -> torch.Tensor:
+def zncc_band_cost(
+    left: torch.Tensor, right: torch.Tensor, centre: torch.Tensor, radius: int, window: int
+) -> torch.Tensor:
     """Eq. B1: 1 − ZNCC of the grey views at disparity c + k, k = −r … r.
 
     Args:
