@@ -18,7 +18,7 @@ summed costs refined by a parabola (Eq. B3):
 
 Eq. B4 is SGM's uniqueness: how much worse the best match away from the winner is. It replaces the network's
 confidence c_0, which rated the network's d_0 and not this one; on the validation sets the pixels it puts above
-0.5 have 0.14 (Middlebury 2005/2006) and 0.17 (DrivingStereo) times the bad-2 of the rest, where c_0's, rating
+0.5 have 0.14 (Middlebury 2005/2006) and 0.18 (DrivingStereo) times the bad-2 of the rest, where c_0's, rating
 this disparity, had 0.85 and 1.03 (``docs/adaptation.md``, v14).
 
 Outside the band the network's estimate bounds the search: SGBM's gross errors (wrong repeats,
