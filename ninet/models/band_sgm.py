@@ -144,11 +144,13 @@ def semi_global_cost(cost: torch.Tensor, centre: torch.Tensor, p1: float, p2: fl
     return summed + total.reshape(b, w, k, h).permute(0, 2, 3, 1)
 
 
-def subpixel_winner(summed: torch.Tensor, centre: torch.Tensor, radius: int) -> torch.Tensor:
+def subpixel_winner(
+    summed: torch.Tensor, centre: torch.Tensor, radius: int, best: torch.Tensor | None = None
+) -> torch.Tensor:
     """Eq. B3: c + k* − r + the parabola's offset through the winner and its neighbours (±0.5 px at most;
-    0 at the band's ends), (B, 1, H, W) pixels."""
+    0 at the band's ends), (B, 1, H, W) pixels. ``best``: k* (B, 1, H, W) where already known."""
     k = summed.shape[1]
-    best = summed.argmin(1, keepdim=True)
+    best = summed.argmin(1, keepdim=True) if best is None else best
     low = summed.gather(1, (best - 1).clamp(0, k - 1))
     high = summed.gather(1, (best + 1).clamp(0, k - 1))
     peak = summed.gather(1, best)
@@ -158,11 +160,11 @@ def subpixel_winner(summed: torch.Tensor, centre: torch.Tensor, radius: int) -> 
     return centre + (best - radius).to(centre.dtype) + offset.clamp(-0.5, 0.5)
 
 
-def uniqueness_confidence(summed: torch.Tensor) -> torch.Tensor:
+def uniqueness_confidence(summed: torch.Tensor, best: torch.Tensor | None = None) -> torch.Tensor:
     """Eq. B4: u / (u + u_0) in [0, 1), u the relative margin of the best summed cost (B, K, H, W) over the best
-    one more than 1 px from it (0 where there is none) → (B, 1, H, W)."""
+    one more than 1 px from it (0 where there is none) → (B, 1, H, W). ``best``: as :func:`subpixel_winner`'s."""
     k = summed.shape[1]
-    best = summed.argmin(1, keepdim=True)
+    best = summed.argmin(1, keepdim=True) if best is None else best
     peak = summed.gather(1, best)
     band = torch.arange(k, device=summed.device).view(1, k, 1, 1)
     rival = torch.where((band - best).abs() > 1, summed, torch.full_like(summed, float("inf"))).amin(1, keepdim=True)
@@ -191,6 +193,7 @@ def band_sgm(
         centre = torch.where(finite, estimate, torch.zeros_like(estimate)).round()
         cost = zncc_band_cost(grey(left), grey(right), centre, radius, window)
         summed = semi_global_cost(cost, centre, p1, p2)
-        matched = subpixel_winner(summed, centre, radius)
-        confidence = uniqueness_confidence(summed)
+        best = summed.argmin(1, keepdim=True)  # k*, shared by Eq. B3 and B4
+        matched = subpixel_winner(summed, centre, radius, best)
+        confidence = uniqueness_confidence(summed, best)
         return torch.where(finite, matched, estimate), torch.where(finite, confidence, torch.zeros_like(confidence))
