@@ -7,7 +7,6 @@ import os
 from pathlib import Path
 
 from ninet.errors import ConfigError
-from ninet.train import distributed as dist_utils
 from ninet.train.config import TrainConfig
 from ninet.train.events import Events
 from ninet.train.run_dir import CONFIG
@@ -52,4 +51,4 @@ def run(job: TrainConfig | str | os.PathLike, steps: int | None = None, *, event
     try:
         return trainer.fit()
     finally:
-        dist_utils.shutdown(trainer.dist)
+        trainer.close()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import gc
 import math
 import signal
 import threading
@@ -278,6 +279,19 @@ class Trainer:
                     self.run.plot_curves()
                 self.run.close()
         return TrainResult(self.run.path, status, self.step, s.total_steps, self.skipped, self.best_epe, self.best_score, self.last_val, message, info)
+
+    def close(self) -> None:
+        """Leave the process group: the DDP wrapper first, then the group (a no-op without torchrun).
+
+        The order matters. DDP's reducer holds the process group and is freed with the GIL held; if
+        its reference is the group's last, gloo's destructor waits for its worker threads while one
+        of them may still be freeing the last collective's tensors, which needs the GIL: the rank
+        hangs at exit (1 run in ~20 here). Freed first, the reducer only drops a reference, and
+        ``destroy_process_group`` frees the group without the GIL.
+        """
+        self.net = self.model
+        gc.collect()  # DDP's hooks hold it in reference cycles
+        dist_utils.shutdown(self.dist)
 
     def _raise_lost_peer(self, exc: RuntimeError, when: str) -> None:
         """Re-raise ``exc`` as a one-line DistributedError when a collective lost its peer, else unchanged."""

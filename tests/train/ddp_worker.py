@@ -72,7 +72,7 @@ def main() -> int:
                              "broadcast": dist_utils.broadcast_object({"from": rank}, d)}  # fmt: skip
         (out / f"rank{rank}.json").write_text(json.dumps(report))
     finally:
-        dist_utils.shutdown(trainer.dist)
+        trainer.close()
     return 0
 
 
