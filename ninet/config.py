@@ -37,12 +37,13 @@ MAX_LOCAL_COST_RADIUS = 16
 MAX_WINDOW_MATCH_STEPS = 16
 MAX_BAND_SGM_RADIUS = 64
 MAX_BAND_SGM_WINDOW = 31
+MAX_DISPARITY_NORMAL_SIGMA = 32.0
 AFFINITY_NORMALISATIONS = ("paper", "nlspn")
 ATTENTION_MAPS = ("spatial", "channel")
 #: what the 1/8 correlation reads: the encoder's features as they are, or domain-normalised (DSMNet)
 CORRELATION_NORMS = ("none", "domain")
 #: the gain of the authors' unnormalised Scharr kernel over a true derivative (Σ|w|/2 of
-#: [[-3,0,3],[-10,0,10],[-3,0,3]]; ``ninet.data.normals.gradient_kernels``)
+#: [[-3,0,3],[-10,0,10],[-3,0,3]]; ``ninet.disparity_normals.gradient_kernels``)
 AUTHORS_KERNEL_GAIN = 32.0
 #: the gain normal maps are shown (``normals.png``) and their spread is measured at: the authors' kernel,
 #: n ∝ (−32 ∂d/∂x, −32 ∂d/∂y, 1), which stands in for the camera frame's f / d without a calibration. At
@@ -134,6 +135,12 @@ class NINetConfig:
     #: its SGM penalties for a change of 1 px (P1) and of more (P2), in 1 − ZNCC cost units
     band_sgm_p1: float = 0.5
     band_sgm_p2: float = 4.0
+    #: the band match's confidence below which a pixel takes its row's background fill (Eq. B5); 0 = none
+    band_sgm_fill: float = 0.0
+    #: σ (px) of the Gaussian after which, at inference, the output normals are those of the output disparity
+    #: itself (:func:`ninet.disparity_normals.surface_normals`, §5's kernel at :attr:`normal_gain`); 0 = the
+    #: normal sub-net's. The sub-net's stay in ``normal_pyramid[0]`` and still feed NDP and ARL. No weights [R]
+    disparity_normal_sigma: float = 0.0
 
     def __post_init__(self) -> None:
         if self.propagation not in PROPAGATIONS:
@@ -168,12 +175,18 @@ class NINetConfig:
             if n > 1 and not (self.coarse_window_match if s == 3 else self.window_match):
                 needs = "coarse_window_match" if s == 3 else "window_match"
                 raise ConfigError(f"window_match_steps repeats scale {s}'s window match: it needs {needs} = true")
+        if not 0.0 <= self.disparity_normal_sigma <= MAX_DISPARITY_NORMAL_SIGMA:
+            raise ConfigError(
+                f"disparity_normal_sigma must be in 0…{MAX_DISPARITY_NORMAL_SIGMA} px, got {self.disparity_normal_sigma}"
+            )
         if not 0 <= self.band_sgm_radius <= MAX_BAND_SGM_RADIUS:
             raise ConfigError(f"band_sgm_radius must be in 0…{MAX_BAND_SGM_RADIUS}, got {self.band_sgm_radius}")
         if not 3 <= self.band_sgm_window <= MAX_BAND_SGM_WINDOW or self.band_sgm_window % 2 == 0:
             raise ConfigError(
                 f"band_sgm_window must be an odd integer in 3…{MAX_BAND_SGM_WINDOW}, got {self.band_sgm_window}"
             )
+        if not 0.0 <= self.band_sgm_fill < 1.0:
+            raise ConfigError(f"band_sgm_fill must be in [0, 1), got {self.band_sgm_fill}")
         if not 0.0 <= self.band_sgm_p1 <= self.band_sgm_p2 < math.inf:
             raise ConfigError(
                 "band_sgm_p1 and band_sgm_p2 must be finite with 0 ≤ p1 ≤ p2,"

@@ -44,30 +44,38 @@ def exported(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def predictors(exported):
-    """The graph on onnxruntime and the network on PyTorch, both without the bundled model's band match (the same
-    PyTorch code after either: tested below)."""
-    onnx = OnnxPredictor(exported[0], threads=2)
-    onnx.band = None
-    network = NetworkPredictor.from_checkpoint(None, device="cpu", precision="fp32", overrides={"band_sgm_radius": 0})
+    """The graph on onnxruntime and the network on PyTorch, both without the steps the bundled model's config runs
+    after the network (the band match, the disparity's own normals: the same PyTorch code after either, tested below)."""
+    onnx = OnnxPredictor(exported[0], threads=2, graph_only=True)
+    network = NetworkPredictor.from_checkpoint(None, device="cpu", precision="fp32",
+                                               overrides={"band_sgm_radius": 0, "disparity_normal_sigma": 0.0})  # fmt: skip
     return onnx, network
 
 
 def test_the_band_match_runs_after_the_graph_as_the_checkpoint_declares(exported, fixtures):
     from ninet.checkpoint import read_config
+    from ninet.disparity_normals import surface_normals
     from ninet.models.band_sgm import band_sgm
 
     left, right = _crop(fixtures, FT3D, ("left", "right"), 100, 200, 64, 96)
     with_band = OnnxPredictor(exported[0], threads=2)
     config = read_config(default_checkpoint())
-    assert with_band.band == {key: getattr(config, f"band_sgm_{key}") for key in ("radius", "window", "p1", "p2")}
+    assert with_band.band == {key: getattr(config, f"band_sgm_{key}") for key in ("radius", "window", "p1", "p2", "fill")}
     assert with_band.band["radius"] > 0
-    graph_only = OnnxPredictor(exported[0], threads=2)
-    graph_only.band = None
+    graph_only = OnnxPredictor(exported[0], threads=2, graph_only=True)
     a, b = with_band.predict(left, right), graph_only.predict(left, right)
     views = [torch.from_numpy(v.astype(np.float32) / 255).permute(2, 0, 1)[None] for v in (left, right)]
     disparity, confidence = band_sgm(*views, torch.from_numpy(b.disparity)[None, None], **with_band.band)
     np.testing.assert_allclose(a.disparity, disparity[0, 0].numpy(), rtol=0, atol=1e-6)
     np.testing.assert_allclose(a.confidence, confidence[0, 0].numpy(), rtol=0, atol=1e-6)
+    # the normals: those of the matched disparity where the config asks for them (disparity_normal_sigma), else the graph's
+    assert with_band.normal_sigma == config.disparity_normal_sigma
+    if config.disparity_normal_sigma:
+        normals = surface_normals(disparity, config.disparity_normal_sigma)[0].permute(1, 2, 0).numpy()
+        np.testing.assert_allclose(a.normals, normals, rtol=0, atol=1e-6)
+        assert not np.allclose(a.normals, b.normals, atol=1e-3)
+    else:
+        np.testing.assert_array_equal(a.normals, b.normals)
 
 
 @pytest.fixture

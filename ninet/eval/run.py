@@ -33,7 +33,7 @@ Decisions, stated once:
 - **The network** runs on the sample's images as they are (float in [0, 1]), its predictions are not
   cut at ``max_disp``, and ``seconds`` is its forward pass (device synchronised).
 - **Normals**: where the sample has normal ground truth, the angular error of the network's
-  normals, or of the normals of the predicted disparity (:func:`ninet.data.normals.normals_from_disparity`,
+  normals, or of the normals of the predicted disparity (:func:`ninet.disparity_normals.normals_from_disparity`,
   the operator the ground truth of real datasets comes from) for SGBM and models without a normal
   branch; ``EvalReport.normal_source`` says which. Every image also gets the **spread** of those
   normals (:func:`ninet.eval.angles.normal_spread`, the median angle to their mean direction, on the
@@ -228,7 +228,7 @@ def evaluate(
         normal_args: dict[str, Any] = {}
         normal_source, own_valid = "network", None
         if pred_normals is None:  # SGBM, or a model without a normal branch: the normals of its disparity
-            from ninet.data.normals import normals_from_disparity
+            from ninet.disparity_normals import normals_from_disparity
 
             pred_normals, own_valid = normals_from_disparity(pred[None])
             pred_normals, own_valid, normal_source = pred_normals[0], own_valid[0], "disparity"

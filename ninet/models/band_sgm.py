@@ -15,11 +15,16 @@ summed costs refined by a parabola (Eq. B3):
                 q = p − r, k' = k + c(p) − c(q)  (the same disparity c(p) + k at q)                   (B2)
     d(p)      = c(p) + k* + (S_{k*−1} − S_{k*+1}) / (2 (S_{k*−1} − 2 S_{k*} + S_{k*+1})),  S = Σ_r L_r  (B3)
     u(p)      = (min_{|k − k*| > 1} S_k − S_{k*}) / S_{k*},      confidence = u / (u + u_0)           (B4)
+    d(p)      ← min(d(nearest kept pixel left of p), d(nearest kept pixel right of p)) where confidence < τ  (B5)
 
 Eq. B4 is SGM's uniqueness: how much worse the best match away from the winner is. It replaces the network's
 confidence c_0, which rated the network's d_0 and not this one; on the validation sets the pixels it puts above
 0.5 have 0.14 (Middlebury 2005/2006) and 0.18 (DrivingStereo) times the bad-2 of the rest, where c_0's, rating
 this disparity, had 0.85 and 1.03 (``docs/adaptation.md``, v14).
+
+Eq. B5 (``fill`` = τ > 0) replaces the pixels whose match is not unique enough by the background fill of their
+row from the pixels that are (:func:`ninet.models.fill.background_fill`, the KITTI devkit's interpolation, as
+SGBM's holes are filled); they keep their low confidence.
 
 Outside the band the network's estimate bounds the search: SGBM's gross errors (wrong repeats,
 low texture) are mostly outside it. Candidates below disparity 0 cost :data:`IMPOSSIBLE`; those that
@@ -36,6 +41,7 @@ import torch
 import torch.nn.functional as F
 
 from ninet.models import kernels
+from ninet.models.fill import background_fill
 
 #: the cost of a candidate below disparity 0 (ZNCC costs are in [0, 2])
 IMPOSSIBLE = 4.0
@@ -174,14 +180,16 @@ def uniqueness_confidence(summed: torch.Tensor, best: torch.Tensor | None = None
 
 @torch.compiler.disable  # a Python loop over every row and column: compiled, it would unroll thousands of steps
 def band_sgm(
-    left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor, radius: int, window: int, p1: float, p2: float
+    left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor, radius: int, window: int, p1: float, p2: float,
+    fill: float = 0.0,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Eq. B1–B4: the disparity re-matched in the band c ± r, c = round(disparity), and its confidence.
+    """Eq. B1–B5: the disparity re-matched in the band c ± r, c = round(disparity), and its confidence.
 
     Args:
         left, right: (B, 3, H, W) RGB in [0, 1].
         disparity: (B, 1, H, W) the network's estimate, full-resolution pixels (non-finite: kept as it is).
         radius: r, pixels; window: the odd ZNCC box side, pixels; p1, p2: Eq. B2's penalties, in cost units.
+        fill: τ of Eq. B5, the confidence below which a pixel takes its row's background fill; 0: none.
 
     Returns:
         (B, 1, H, W) float32 disparity, pixels, and (B, 1, H, W) confidence in [0, 1) (0 where the estimate
@@ -196,4 +204,7 @@ def band_sgm(
         best = summed.argmin(1, keepdim=True)  # k*, shared by Eq. B3 and B4
         matched = subpixel_winner(summed, centre, radius, best)
         confidence = uniqueness_confidence(summed, best)
+        if fill > 0:  # Eq. B5
+            unique = confidence >= fill
+            matched = background_fill(matched, finite & unique, finite & ~unique)
         return torch.where(finite, matched, estimate), torch.where(finite, confidence, torch.zeros_like(confidence))

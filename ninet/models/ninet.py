@@ -8,6 +8,7 @@ import torch
 from torch import nn
 
 from ninet.config import NINetConfig
+from ninet.disparity_normals import surface_normals
 from ninet.models.aggregation import AggregationUNet, DisparityHead
 from ninet.models.band_sgm import band_sgm
 from ninet.models.blocks import ResBlock, concat, downsample_image, scale_pixels, scaled, upsample2
@@ -191,10 +192,13 @@ class NINet(nn.Module):
         confidence = confidences[0] if confidences else None
         if self.config.band_sgm_radius and not self.training:  # the images' own match in the band around d_0
             disparities[0], confidence = self.band_match(left, right, disparities[0])
+        normal = normals[0] if normals else None
+        if self.config.disparity_normal_sigma and not self.training:  # the output disparity's own normals
+            normal = self.disparity_normals(disparities[0])
         return StereoOutput(
             disparity=disparities[0],
             disparities=disparities,
-            normals=normals[0] if normals else None,
+            normals=normal,
             normal_pyramid=normals,
             normal_gain=self.config.normal_gain,
             confidence=confidence,
@@ -204,9 +208,18 @@ class NINet(nn.Module):
 
     def band_match(self, left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """d_0 (B, 1, H, W) re-matched on the images (B, 3, H, W) in [0, 1] in the band round(d_0) ± r, and
-        the match's confidence (B, 1, H, W), which replaces c_0 (Eq. B1–B4)."""
+        the match's confidence (B, 1, H, W), which replaces c_0 (Eq. B1–B5)."""
         c = self.config
-        return band_sgm(left, right, disparity, c.band_sgm_radius, c.band_sgm_window, c.band_sgm_p1, c.band_sgm_p2)
+        return band_sgm(left, right, disparity, c.band_sgm_radius, c.band_sgm_window, c.band_sgm_p1, c.band_sgm_p2,
+                        c.band_sgm_fill)
+
+    def disparity_normals(self, disparity: torch.Tensor) -> torch.Tensor:
+        """The normals (B, 3, H, W) of a disparity (B, 1, H, W, px) after a Gaussian of ``disparity_normal_sigma``,
+        at :attr:`NINetConfig.normal_gain` like the sub-net's; float32 under any autocast (a bf16 disparity of
+        150 px has 1 px steps)."""
+        c = self.config
+        with torch.autocast(disparity.device.type, enabled=False):
+            return surface_normals(disparity.float(), c.disparity_normal_sigma, normalised=c.normal_gt_normalised_kernel)
 
     # Disparities, confidences and every sampling grid stay float32 under bf16/fp16 autocast: a bf16
     # disparity of 150 px has a 1 px step, and a bf16 grid coordinate is off by ~W/256 pixels.

@@ -14,8 +14,9 @@ class StereoOutput:
     Attributes:
         disparity: (B, 1, H, W) full-resolution disparity, pixels, at the input's size.
         disparities: ``[d_0, d_1, d_2, d_3]``, d_s (B, 1, ⌈H/2^s⌉, ⌈W/2^s⌉), all in full-resolution pixels.
-        normals: (B, 3, H, W) unit disparity-space normals, or None without the normal branch.
-        normal_pyramid: ``[n_0 … n_3]`` or None.
+        normals: (B, 3, H, W) unit disparity-space normals: the sub-net's n_0, or at inference with
+            ``disparity_normal_sigma`` > 0 those of ``disparity`` itself; None without either.
+        normal_pyramid: the sub-net's ``[n_0 … n_3]`` or None.
         normal_gain: the gain g of the kernel the normals follow, n ∝ (−g·∂d/∂x, −g·∂d/∂y, 1) (1 or 32,
             ``NINetConfig.normal_gain``; :func:`ninet.geometry.rescale_normals` converts).
         confidence: (B, 1, H, W) in (0, 1), or None without propagation.

@@ -28,7 +28,23 @@ def band_options(config: dict[str, Any]) -> dict[str, Any] | None:
     """The band match's options (:func:`ninet.models.band_sgm.band_sgm`'s keywords) of an exported config, or None."""
     if not config.get("band_sgm_radius"):
         return None
-    return {key: config[f"band_sgm_{key}"] for key in ("radius", "window", "p1", "p2")}
+    options = {key: config[f"band_sgm_{key}"] for key in ("radius", "window", "p1", "p2")}
+    return options | {"fill": float(config.get("band_sgm_fill") or 0.0)}  # a config from before Eq. B5 has none
+
+
+def normal_sigma(config: dict[str, Any]) -> float:
+    """σ of the output disparity's own normals (``disparity_normal_sigma``) of an exported config; 0: the graph's."""
+    return float(config.get("disparity_normal_sigma") or 0.0)
+
+
+def disparity_normals(disparity: np.ndarray, sigma: float) -> np.ndarray:
+    """(H, W, 3) true-derivative normals of a (1, H, W) disparity by :func:`ninet.disparity_normals.surface_normals`."""
+    import torch
+
+    from ninet.disparity_normals import surface_normals
+
+    normals = surface_normals(torch.from_numpy(disparity[None].astype(np.float32)), sigma)
+    return np.ascontiguousarray(normals[0].permute(1, 2, 0).numpy())
 
 
 def band_match(left: np.ndarray, right: np.ndarray, disparity: np.ndarray,
@@ -76,6 +92,8 @@ class OnnxPredictor:
         max_disp: predictions above this many pixels are marked invalid (0), as in ``NetworkPredictor``.
         threads: onnxruntime intra-op threads; None → onnxruntime's default (the physical cores).
         variant: if given, the file must hold this variant.
+        graph_only: the graph's outputs alone, without the steps the source config runs after the network
+            (the band match, the disparity's own normals): what ``ninet export``'s check compares.
 
     Attributes:
         metadata: the file's ``ninet.*`` metadata, prefix stripped (variant, width, source_checkpoint, …).
@@ -88,7 +106,7 @@ class OnnxPredictor:
     """
 
     def __init__(self, path: str | Path, max_disp: float | None = None, threads: int | None = None,
-                 variant: str | None = None):  # fmt: skip
+                 variant: str | None = None, graph_only: bool = False):  # fmt: skip
         self.max_disp = check_max_disp(max_disp)
         ort = _require_onnxruntime()
         self.path = Path(path)
@@ -114,8 +132,10 @@ class OnnxPredictor:
         if variant is not None and self.variant != variant:
             raise OnnxError(f"{self.path}: holds variant '{self.variant}', not the requested '{variant}'")
         self.device, self.precision, self.notice = "cpu", "fp32", None
-        #: the band match the source checkpoint's config runs after the network (not in the graph), or None
-        self.band = band_options(json.loads(self.metadata.get("config", "{}")))
+        # what the source checkpoint's config runs after the network, not in the graph: the band match (or None)
+        # and the σ of the output disparity's own normals (0: the graph's normals)
+        config = {} if graph_only else json.loads(self.metadata.get("config", "{}"))
+        self.band, self.normal_sigma = band_options(config), normal_sigma(config)
 
     def run_padded(self, left: np.ndarray, right: np.ndarray) -> dict[str, np.ndarray]:
         """The raw graph: (B, 3, H, W) float32 in [0, 1], H and W multiples of ``multiple`` → outputs by name."""
@@ -133,13 +153,15 @@ class OnnxPredictor:
         out = self.run_padded(l, r)
         disparity = out["disparity"][0, :, :h, :w]
         confidence = out["confidence"][0, :, :h, :w] if "confidence" in out else None
-        if self.band is not None:  # Eq. B1–B4 on the unpadded views, as NINet.forward runs it
+        if self.band is not None:  # Eq. B1–B5 on the unpadded views, as NINet.forward runs it
             disparity, confidence = band_match(left, right, disparity, self.band)
+        normals = np.ascontiguousarray(out["normals"][0, :, :h, :w].transpose(1, 2, 0)) if "normals" in out else None
+        if self.normal_sigma:  # as NINet.forward: the normals of the disparity itself, after the band
+            normals = disparity_normals(disparity, self.normal_sigma)
         seconds = time.perf_counter() - start
         disparity = disparity[0]
         if self.max_disp is not None:
             disparity = np.where(disparity <= self.max_disp, disparity, 0)
-        normals = np.ascontiguousarray(out["normals"][0, :, :h, :w].transpose(1, 2, 0)) if "normals" in out else None
         confidence = np.ascontiguousarray(confidence[0]) if confidence is not None else None
         return Prediction(np.ascontiguousarray(disparity, dtype=np.float32), normals, confidence, seconds)
 
@@ -171,11 +193,11 @@ def compare_with_pytorch(onnx_path: str | Path, checkpoint: str | Path | None = 
 
     if left is None or right is None:
         left, right = sample_pair()
-    onnx_predictor = OnnxPredictor(onnx_path, threads=threads)
-    # the graph alone: the band match after it (band_sgm_radius) is the same PyTorch code on both sides, and it
-    # would turn the graph's rounding, where it moves round(d_0) across a half pixel, into whole-pixel differences
-    overrides = {"band_sgm_radius": 0} if onnx_predictor.band is not None else None
-    onnx_predictor.band = None
+    # the graph alone: the steps after it (the band match, the disparity's own normals) are the same PyTorch code
+    # on both sides, and the band would turn the graph's rounding, where it moves round(d_0) across a half
+    # pixel, into whole-pixel differences
+    onnx_predictor = OnnxPredictor(onnx_path, threads=threads, graph_only=True)
+    overrides = {"band_sgm_radius": 0, "disparity_normal_sigma": 0.0}
     torch_predictor = NetworkPredictor.from_checkpoint(checkpoint, device="cpu", precision="fp32", overrides=overrides)
     onnx_predictor.predict(left, right)  # warm-up: onnxruntime allocates its arenas on the first call
     torch_predictor.predict(left, right)

@@ -14,9 +14,11 @@ import time
 
 import cv2
 import numpy as np
+import torch
 
 from ninet.errors import DataError
 from ninet.io.prediction import Prediction
+from ninet.models.fill import background_fill
 from ninet.predict.base import check_max_disp, check_pair, to_uint8
 
 #: the search range when none is given, pixels
@@ -56,20 +58,13 @@ def sgbm_disparity(left: np.ndarray, right: np.ndarray, max_disp: int = 192, blo
 def fill_holes(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """Fill invalid pixels along each row with the smaller of the nearest valid values to their left
     and right (background-favouring, as the KITTI devkit interpolates); rows without any valid
-    pixel take the image's median. (H, W) float32 → (H, W) float32, dense."""
-    h, w = disparity.shape
+    pixel take the image's median (:func:`ninet.models.fill.background_fill`). (H, W) float32 → (H, W)
+    float32, dense."""
     if valid.all():
         return disparity.astype(np.float32)
-    cols = np.arange(w)[None, :].repeat(h, 0)
-    left_idx = np.maximum.accumulate(np.where(valid, cols, -1), axis=1)
-    right_idx = np.flip(np.minimum.accumulate(np.flip(np.where(valid, cols, w), 1), axis=1), 1)
-    rows = np.arange(h)[:, None].repeat(w, 1)
-    big = np.float32(np.inf)
-    from_left = np.where(left_idx >= 0, disparity[rows, np.clip(left_idx, 0, w - 1)], big)
-    from_right = np.where(right_idx < w, disparity[rows, np.clip(right_idx, 0, w - 1)], big)
-    filled = np.where(valid, disparity, np.minimum(from_left, from_right))
-    fallback = float(np.median(disparity[valid])) if valid.any() else 0.0
-    return np.where(np.isfinite(filled), filled, fallback).astype(np.float32)
+    d = torch.from_numpy(np.ascontiguousarray(disparity, dtype=np.float32))[None, None]
+    filled = background_fill(d, torch.from_numpy(np.ascontiguousarray(valid, dtype=bool))[None, None])
+    return filled[0, 0].numpy()
 
 
 def search_range(max_disp: float, width: int) -> int:

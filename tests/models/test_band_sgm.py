@@ -150,6 +150,30 @@ def test_a_non_finite_estimate_is_kept_and_the_rest_still_matched():
     assert torch.isfinite(got).sum() == 16 * 32 - 1
 
 
+def test_pixels_below_the_fill_threshold_take_the_background_fill_of_the_unique_ones():
+    """Eq. B5: the pixels of low uniqueness (τ: the 30th percentile of the confidences) are filled from their rows'
+    unique pixels; everything else and every confidence is Eq. B1–B4's."""
+    from ninet.models.fill import background_fill
+
+    texture = torch.from_numpy(textured(24, 48, 1)).float()
+    texture[8:16, 20:30] = 0.5  # no texture: no unique match
+    left = texture.expand(1, 3, 24, 48).contiguous()
+    right = torch.roll(left, -3, dims=-1)
+    prior = torch.full((1, 1, 24, 48), 4.0)
+    prior[0, 0, 0, 0] = float("nan")
+    plain, confidence = band_sgm(left, right, prior, radius=3, window=5, p1=0.5, p2=4.0)
+    finite = torch.isfinite(plain)
+    tau = float(confidence[finite].quantile(0.3))
+    filled, filled_confidence = band_sgm(left, right, prior, radius=3, window=5, p1=0.5, p2=4.0, fill=tau)
+    torch.testing.assert_close(filled_confidence, confidence)
+    low = finite & (confidence < tau)
+    assert 0 < int(low.sum()) < 0.5 * int(finite.sum())
+    expected = background_fill(plain, finite & ~low, low)
+    torch.testing.assert_close(filled[finite], expected[finite])
+    assert torch.isnan(filled[0, 0, 0, 0])  # a non-finite estimate is neither filled nor a source
+    assert torch.equal(filled[finite & ~low], plain[finite & ~low]) and not torch.equal(filled[low], plain[low])
+
+
 def test_the_model_matches_its_output_in_the_band_at_inference_only():
     torch.manual_seed(0)
     plain = ninet.create_model("arl-ndp", max_disp=64).eval()
@@ -179,6 +203,8 @@ def test_the_model_matches_its_output_in_the_band_at_inference_only():
         ({"band_sgm_window": 1}, "band_sgm_window must be an odd integer"),
         ({"band_sgm_p1": 2.0, "band_sgm_p2": 1.0}, "0 ≤ p1 ≤ p2"),
         ({"band_sgm_p2": float("inf")}, "0 ≤ p1 ≤ p2"),
+        ({"band_sgm_fill": 1.0}, r"band_sgm_fill must be in \[0, 1\)"),
+        ({"band_sgm_fill": -0.1}, r"band_sgm_fill must be in \[0, 1\)"),
     ],
 )
 def test_invalid_band_options_are_refused(options, message):

@@ -2,6 +2,8 @@ import pytest
 import torch
 
 import ninet
+from ninet.config import NINetConfig
+from ninet.errors import ConfigError
 from ninet.models.ninet import EXPORTABLE
 
 
@@ -79,3 +81,35 @@ def test_the_output_declares_the_gain_of_its_normals():
     for normalised, gain in ((False, 32.0), (True, 1.0)):
         m = ninet.create_model("r", width=0.125, max_disp=64, normal_gt_normalised_kernel=normalised).eval()
         assert m(torch.rand(1, 3, 64, 64), torch.rand(1, 3, 64, 64)).normal_gain == gain
+
+
+# ------------------------------------------------------------------ the output disparity's own normals
+
+
+@pytest.mark.parametrize("normalised", [False, True])
+def test_the_output_normals_are_the_disparitys_own_at_inference_only(normalised):
+    from ninet.disparity_normals import surface_normals
+
+    torch.manual_seed(0)
+    plain = ninet.create_model("arl-ndp", max_disp=64, normal_gt_normalised_kernel=normalised).eval()
+    derived = ninet.create_model("arl-ndp", max_disp=64, normal_gt_normalised_kernel=normalised, disparity_normal_sigma=3.0)
+    derived.load_state_dict(plain.state_dict())  # same weights: the option adds none
+    left, right = torch.rand(1, 3, 64, 96), torch.rand(1, 3, 64, 96)
+    with torch.no_grad():
+        base, out = plain(left, right), derived.eval()(left, right)
+        torch.testing.assert_close(out.disparity, base.disparity)
+        # at the network's gain (1 or 32), so every conversion downstream stays exact
+        assert out.normal_gain == base.normal_gain == (1.0 if normalised else 32.0)
+        torch.testing.assert_close(out.normals, surface_normals(base.disparity, 3.0, normalised=normalised))
+        torch.testing.assert_close(out.normal_pyramid[0], base.normals)  # the sub-net's n_0 is kept
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            assert derived(left, right).normals.dtype == torch.float32
+        trained = derived.train()(left, right)  # training sees the sub-net's normals
+    plain.train()
+    with torch.no_grad():
+        torch.testing.assert_close(trained.normals, plain(left, right).normals)
+
+
+def test_a_bad_normal_sigma_is_refused():
+    with pytest.raises(ConfigError, match="disparity_normal_sigma must be in 0…32"):
+        NINetConfig(disparity_normal_sigma=-1.0)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from ninet.data.normals import normals_from_disparity
+from ninet.disparity_normals import normals_from_disparity
 from ninet.data.sample import StereoSample, collate
 from ninet.errors import ConfigError, ShapeError
 from ninet.train.losses import (
