@@ -25,8 +25,9 @@ ALLOWED = {
     "ninet.config": ("ninet.errors",),
     "ninet.runtime": ("ninet.errors",),
     "ninet.geometry": ("ninet.geometry",) + BASE,  # Intrinsics and the disparity/depth/normal maths
+    "ninet.disparity_normals": BASE,  # the disparity-space normals of a map (§5), beside geometry
     "ninet.io": ("ninet.io", "ninet.geometry") + BASE,  # calibration readers return geometry.Intrinsics
-    "ninet.models": ("ninet.models",) + BASE,
+    "ninet.models": ("ninet.models", "ninet.disparity_normals") + BASE,
 }
 
 #: package → ninet modules it must never import (prefixes)
