@@ -37,6 +37,7 @@ MAX_LOCAL_COST_RADIUS = 16
 MAX_WINDOW_MATCH_STEPS = 16
 MAX_BAND_SGM_RADIUS = 64
 MAX_BAND_SGM_WINDOW = 31
+MAX_BAND_SGM_LR_CHECK = 8.0
 MAX_DISPARITY_NORMAL_SIGMA = 32.0
 AFFINITY_NORMALISATIONS = ("paper", "nlspn")
 ATTENTION_MAPS = ("spatial", "channel")
@@ -137,6 +138,8 @@ class NINetConfig:
     band_sgm_p2: float = 4.0
     #: the band match's confidence below which a pixel takes its row's background fill (Eq. B5); 0 = none
     band_sgm_fill: float = 0.0
+    #: the left-right check of the band match (Eq. B6): the largest disagreement kept, pixels; 0 = no check
+    band_sgm_lr_check: float = 0.0
     #: σ (px) of the Gaussian after which, at inference, the output normals are those of the output disparity
     #: itself (:func:`ninet.disparity_normals.surface_normals`, §5's kernel at :attr:`normal_gain`); 0 = the
     #: normal sub-net's. The sub-net's stay in ``normal_pyramid[0]`` and still feed NDP and ARL. No weights [R]
@@ -185,6 +188,8 @@ class NINetConfig:
             raise ConfigError(
                 f"band_sgm_window must be an odd integer in 3…{MAX_BAND_SGM_WINDOW}, got {self.band_sgm_window}"
             )
+        if not 0.0 <= self.band_sgm_lr_check <= MAX_BAND_SGM_LR_CHECK:
+            raise ConfigError(f"band_sgm_lr_check must be in 0…{MAX_BAND_SGM_LR_CHECK} px, got {self.band_sgm_lr_check}")
         if not 0.0 <= self.band_sgm_fill < 1.0:
             raise ConfigError(f"band_sgm_fill must be in [0, 1), got {self.band_sgm_fill}")
         if not 0.0 <= self.band_sgm_p1 <= self.band_sgm_p2 < math.inf:

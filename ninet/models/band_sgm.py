@@ -16,6 +16,7 @@ summed costs refined by a parabola (Eq. B3):
     d(p)      = c(p) + k* + (S_{k*−1} − S_{k*+1}) / (2 (S_{k*−1} − 2 S_{k*} + S_{k*+1})),  S = Σ_r L_r  (B3)
     u(p)      = (min_{|k − k*| > 1} S_k − S_{k*}) / S_{k*},      confidence = u / (u + u_0)           (B4)
     d(p)      ← min(d(nearest kept pixel left of p), d(nearest kept pixel right of p)) where confidence < τ  (B5)
+    d(p)      ← the same fill, confidence ← 0, where |d(p) − d_R(p − d(p))| > t                            (B6)
 
 Eq. B4 is SGM's uniqueness: how much worse the best match away from the winner is. It replaces the network's
 confidence c_0, which rated the network's d_0 and not this one; on the validation sets the pixels it puts above
@@ -24,7 +25,10 @@ this disparity, had 0.85 and 1.03 (``docs/adaptation.md``, v14).
 
 Eq. B5 (``fill`` = τ > 0) replaces the pixels whose match is not unique enough by the background fill of their
 row from the pixels that are (:func:`ninet.models.fill.background_fill`, the KITTI devkit's interpolation, as
-SGBM's holes are filled); they keep their low confidence.
+SGBM's holes are filled); they keep their low confidence. Eq. B6 (``lr_check`` = t > 0) is the left-right check:
+the right view is matched by the same Eq. B1–B4 on the mirrored pair, around the left match forward-warped to it
+(:mod:`ninet.models.left_right`), and a pixel whose right match does not point back within t px (occluded in
+the right view, or a wrong match) takes the same fill, with confidence 0. It doubles the cost of the band.
 
 Outside the band the network's estimate bounds the search: SGBM's gross errors (wrong repeats,
 low texture) are mostly outside it. Candidates below disparity 0 cost :data:`IMPOSSIBLE`; those that
@@ -42,6 +46,7 @@ import torch.nn.functional as F
 
 from ninet.models import kernels
 from ninet.models.fill import background_fill
+from ninet.models.left_right import forward_warp, left_right_consistent
 
 #: the cost of a candidate below disparity 0 (ZNCC costs are in [0, 2])
 IMPOSSIBLE = 4.0
@@ -178,18 +183,28 @@ def uniqueness_confidence(summed: torch.Tensor, best: torch.Tensor | None = None
     return margin / (margin + UNIQUENESS_HALF)
 
 
+def match_band(left: torch.Tensor, right: torch.Tensor, centre: torch.Tensor, radius: int, window: int,
+               p1: float, p2: float) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    """Eq. B1–B4 on (B, 1, H, W) grey views around the integer band centres: the matched disparity and its confidence."""
+    summed = semi_global_cost(zncc_band_cost(left, right, centre, radius, window), centre, p1, p2)
+    best = summed.argmin(1, keepdim=True)  # k*, shared by Eq. B3 and B4
+    return subpixel_winner(summed, centre, radius, best), uniqueness_confidence(summed, best)
+
+
 @torch.compiler.disable  # a Python loop over every row and column: compiled, it would unroll thousands of steps
 def band_sgm(
     left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor, radius: int, window: int, p1: float, p2: float,
-    fill: float = 0.0,
+    fill: float = 0.0, lr_check: float = 0.0,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Eq. B1–B5: the disparity re-matched in the band c ± r, c = round(disparity), and its confidence.
+    """Eq. B1–B6: the disparity re-matched in the band c ± r, c = round(disparity), and its confidence.
 
     Args:
         left, right: (B, 3, H, W) RGB in [0, 1].
         disparity: (B, 1, H, W) the network's estimate, full-resolution pixels (non-finite: kept as it is).
         radius: r, pixels; window: the odd ZNCC box side, pixels; p1, p2: Eq. B2's penalties, in cost units.
         fill: τ of Eq. B5, the confidence below which a pixel takes its row's background fill; 0: none.
+        lr_check: Eq. B6's threshold, pixels: the right view is matched too and a pixel whose two matches
+            disagree by more takes the background fill, with confidence 0; 0: no check.
 
     Returns:
         (B, 1, H, W) float32 disparity, pixels, and (B, 1, H, W) confidence in [0, 1) (0 where the estimate
@@ -199,12 +214,17 @@ def band_sgm(
         estimate = disparity.float()
         finite = torch.isfinite(estimate)
         centre = torch.where(finite, estimate, torch.zeros_like(estimate)).round()
-        cost = zncc_band_cost(grey(left), grey(right), centre, radius, window)
-        summed = semi_global_cost(cost, centre, p1, p2)
-        best = summed.argmin(1, keepdim=True)  # k*, shared by Eq. B3 and B4
-        matched = subpixel_winner(summed, centre, radius, best)
-        confidence = uniqueness_confidence(summed, best)
+        grey_left, grey_right = grey(left), grey(right)
+        matched, confidence = match_band(grey_left, grey_right, centre, radius, window, p1, p2)
+        keep = finite
         if fill > 0:  # Eq. B5
-            unique = confidence >= fill
-            matched = background_fill(matched, finite & unique, finite & ~unique)
+            keep = keep & (confidence >= fill)
+        if lr_check > 0:  # Eq. B6: the right view's match, on the mirrored pair, around the left match moved there
+            prior = forward_warp(torch.where(finite, matched, torch.zeros_like(matched)).clamp_min(0), finite)
+            mirrored, _ = match_band(grey_right.flip(-1), grey_left.flip(-1), prior.round().flip(-1), radius, window, p1, p2)
+            consistent = left_right_consistent(matched, mirrored.flip(-1), lr_check)
+            confidence = torch.where(consistent, confidence, torch.zeros_like(confidence))
+            keep = keep & consistent
+        if fill > 0 or lr_check > 0:
+            matched = background_fill(matched, keep, finite & ~keep)
         return torch.where(finite, matched, estimate), torch.where(finite, confidence, torch.zeros_like(confidence))

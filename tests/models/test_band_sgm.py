@@ -174,6 +174,29 @@ def test_pixels_below_the_fill_threshold_take_the_background_fill_of_the_unique_
     assert torch.equal(filled[finite & ~low], plain[finite & ~low]) and not torch.equal(filled[low], plain[low])
 
 
+def test_the_left_right_check_fills_the_pixels_whose_right_match_does_not_point_back():
+    """Eq. B6 against its parts: the plain match, the right view's match on the mirrored pair around the left
+    match forward-warped to it, the check, then the fill; the pixels that fail get confidence 0."""
+    from ninet.models.fill import background_fill
+    from ninet.models.left_right import forward_warp, left_right_consistent
+
+    h, w = 24, 64
+    far, near = torch.from_numpy(textured(h, w + 16, 2)).float(), torch.from_numpy(textured(h, w + 16, 3)).float()
+    left, right = far[:, 2 : w + 2].clone(), far[:, :w].clone()  # the far plane at 2 px
+    left[:, 30:42], right[:, 22:34] = near[:, 30:42], near[:, 30:42]  # a near block at 8 px hides far pixels
+    left, right = (v.expand(1, 3, h, w).contiguous() for v in (left, right))
+    prior = torch.full((1, 1, h, w), 3.0)
+    plain, confidence = band_sgm(left, right, prior, radius=8, window=5, p1=0.5, p2=4.0)
+    checked, checked_confidence = band_sgm(left, right, prior, radius=8, window=5, p1=0.5, p2=4.0, lr_check=0.5)
+    finite = torch.isfinite(plain)
+    moved = forward_warp(plain, finite)
+    mirrored, _ = band_sgm(right.flip(-1), left.flip(-1), moved.flip(-1), radius=8, window=5, p1=0.5, p2=4.0)
+    consistent = left_right_consistent(plain, mirrored.flip(-1), 0.5)
+    assert 0 < int((~consistent).sum()) < 0.6 * h * w
+    torch.testing.assert_close(checked, background_fill(plain, consistent, ~consistent))
+    torch.testing.assert_close(checked_confidence, torch.where(consistent, confidence, torch.zeros_like(confidence)))
+
+
 def test_the_model_matches_its_output_in_the_band_at_inference_only():
     torch.manual_seed(0)
     plain = ninet.create_model("arl-ndp", max_disp=64).eval()
@@ -204,6 +227,8 @@ def test_the_model_matches_its_output_in_the_band_at_inference_only():
         ({"band_sgm_p1": 2.0, "band_sgm_p2": 1.0}, "0 ≤ p1 ≤ p2"),
         ({"band_sgm_p2": float("inf")}, "0 ≤ p1 ≤ p2"),
         ({"band_sgm_fill": 1.0}, r"band_sgm_fill must be in \[0, 1\)"),
+        ({"band_sgm_lr_check": -1.0}, "band_sgm_lr_check must be in 0…8.0 px"),
+        ({"band_sgm_lr_check": float("nan")}, "band_sgm_lr_check must be in 0…8.0 px"),
         ({"band_sgm_fill": -0.1}, r"band_sgm_fill must be in \[0, 1\)"),
     ],
 )
