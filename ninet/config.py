@@ -129,7 +129,7 @@ class NINetConfig:
     #: the step points at (RAFT-Stereo's repeated lookup). Changes no weight shape [R]
     window_match_steps: str = "1,1,1,1"
     #: r of the semi-global match of the images in the band round(d_0) ± r after the network, at inference
-    #: (:mod:`ninet.models.band_sgm`, Eq. B1–B3); 0 = none, the network's own disparity. No weights [R]
+    #: (:mod:`ninet.models.band_sgm`, Eq. B1–B4); 0 = none, the network's own disparity. No weights [R]
     band_sgm_radius: int = 0
     #: the odd side of its ZNCC box, pixels
     band_sgm_window: int = 9
