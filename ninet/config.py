@@ -140,6 +140,9 @@ class NINetConfig:
     band_sgm_fill: float = 0.0
     #: the left-right check of the band match (Eq. B6): the largest disagreement kept, pixels; 0 = no check
     band_sgm_lr_check: float = 0.0
+    #: the band's classical centre (Eq. B0): where OpenCV SGBM's left-right-checked disparity differs from d_0
+    #: by more than this (px), the band is centred on SGBM's; 0 = always on d_0
+    band_sgm_sgbm_gap: float = 0.0
     #: σ (px) of the Gaussian after which, at inference, the output normals are those of the output disparity
     #: itself (:func:`ninet.disparity_normals.surface_normals`, §5's kernel at :attr:`normal_gain`); 0 = the
     #: normal sub-net's. The sub-net's stay in ``normal_pyramid[0]`` and still feed NDP and ARL. No weights [R]
@@ -190,6 +193,8 @@ class NINetConfig:
             )
         if not 0.0 <= self.band_sgm_lr_check <= MAX_BAND_SGM_LR_CHECK:
             raise ConfigError(f"band_sgm_lr_check must be in 0…{MAX_BAND_SGM_LR_CHECK} px, got {self.band_sgm_lr_check}")
+        if not 0.0 <= self.band_sgm_sgbm_gap < math.inf:
+            raise ConfigError(f"band_sgm_sgbm_gap must be finite and ≥ 0 px, got {self.band_sgm_sgbm_gap}")
         if not 0.0 <= self.band_sgm_fill < 1.0:
             raise ConfigError(f"band_sgm_fill must be in [0, 1), got {self.band_sgm_fill}")
         if not 0.0 <= self.band_sgm_p1 <= self.band_sgm_p2 < math.inf:

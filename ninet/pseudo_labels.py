@@ -84,26 +84,22 @@ def compute_pseudo_normals(dataset, out_dir: Path, teacher: str = "sgbm", progre
 
 def sgbm_proxy(left: np.ndarray, right: np.ndarray, max_disp: int) -> tuple[np.ndarray, np.ndarray]:
     """The SGBM proxy of one pair (:mod:`ninet.data.proxies`): SGBM's left disparity where the
-    mirrored pair's SGBM agrees.
+    mirrored pair's SGBM agrees within :data:`ninet.models.sgbm.LR_MAX_DIFF_PX`
+    (:func:`ninet.models.sgbm.checked_sgbm`).
 
     Args:
         left, right: (H, W, 3) uint8 RGB, rectified.
-        max_disp: SGBM's search range, pixels (:func:`ninet.predict.sgbm.search_range` keeps it below
+        max_disp: SGBM's search range, pixels (:func:`ninet.models.sgbm.search_range` keeps it below
             the width).
 
     Returns:
         disparity (H, W) float32 pixels (0 where not kept) and its mask (H, W) bool.
     """
-    from ninet.predict.sgbm import search_range, sgbm_disparity
+    from ninet.models.sgbm import checked_sgbm
 
-    search = search_range(max_disp, left.shape[1])
-    d_left, v_left = sgbm_disparity(left, right, search)
-    mirrored, v_mirrored = sgbm_disparity(np.ascontiguousarray(right[:, ::-1]), np.ascontiguousarray(left[:, ::-1]), search)
-    d_right, v_right = mirrored[:, ::-1], v_mirrored[:, ::-1]
-    from ninet.data.proxies import consistent
-
-    keep = consistent(d_left, v_left, d_right, v_right)
-    return np.where(keep, d_left, 0).astype(np.float32), keep
+    disparity = checked_sgbm(left, right, max_disp)
+    keep = np.isfinite(disparity)
+    return np.where(keep, disparity, 0).astype(np.float32), keep
 
 
 def compute_proxies(spec: str, out_dir: Path, max_disp: int = SGBM_TEACHER_MAX_DISP,
@@ -153,7 +149,7 @@ def compute_proxies(spec: str, out_dir: Path, max_disp: int = SGBM_TEACHER_MAX_D
             metrics = quality.compute()
             row.update(coverage=100.0 * gt_kept / gt_pixels, epe=metrics["epe"], bad2=metrics["bad2"])
         rows.append(row)
-    from ninet.data.proxies import LR_MAX_DIFF_PX
+    from ninet.models.sgbm import LR_MAX_DIFF_PX
 
     teacher = {"method": "OpenCV SGBM + left-right check", "max_disp": max_disp, "lr_max_diff_px": LR_MAX_DIFF_PX, "spec": spec}
     write_index(out_dir, {**teacher, "quality": rows}, pairs)

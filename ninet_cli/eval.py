@@ -145,6 +145,7 @@ def eval_command(
 
     from ninet.eval import evaluate
     from ninet.eval.breakdown import evaluate_breakdown
+    from ninet.io.files import check_output_file
 
     options = {
         "checkpoint": checkpoint,
@@ -159,6 +160,11 @@ def eval_command(
     }
     breakdown = breakdown or compare is not None or breakdown_png is not None
     methods = [method, *([compare] if compare is not None else [])]
+    png = (breakdown_png or csv.with_name(csv.stem + "_breakdown.png")) if breakdown and (breakdown_png or csv) else None
+    if csv is not None:  # the outputs, before any work
+        check_output_file(csv, (csv.suffix.lower(),), "CSV")
+    if png is not None:
+        check_output_file(png, (".png",), "breakdown picture")
 
     def measure(**progress):  # the report, or the breakdown run whose .report it is
         if not breakdown:
@@ -182,8 +188,7 @@ def eval_command(
     report = result.report if breakdown else result
     if csv is not None:
         report.write_csv(csv)
-    if breakdown and (breakdown_png or csv) is not None:
-        png = breakdown_png or csv.with_name(csv.stem + "_breakdown.png")
+    if png is not None:
         result.write_picture(png, f"ninet eval {spec} --breakdown: {' vs '.join(methods)}")
         err_console.print(f"wrote the breakdown picture to {png}", highlight=False)
     if json_output:

@@ -60,7 +60,8 @@ def test_the_band_match_runs_after_the_graph_as_the_checkpoint_declares(exported
     left, right = _crop(fixtures, FT3D, ("left", "right"), 100, 200, 64, 96)
     with_band = OnnxPredictor(exported[0], threads=2)
     config = read_config(default_checkpoint())
-    assert with_band.band == {key: getattr(config, f"band_sgm_{key}") for key in ("radius", "window", "p1", "p2", "fill", "lr_check")}
+    keys = ("radius", "window", "p1", "p2", "fill", "lr_check", "sgbm_gap")
+    assert with_band.band == {key: getattr(config, f"band_sgm_{key}") for key in keys} | {"max_disp": config.max_disp}
     assert with_band.band["radius"] > 0
     graph_only = OnnxPredictor(exported[0], threads=2, graph_only=True)
     a, b = with_band.predict(left, right), graph_only.predict(left, right)

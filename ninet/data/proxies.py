@@ -1,14 +1,15 @@
 """Teacher proxies: sparse disparity for real pairs without ground truth, where a classical matcher is sure.
 
 Tonioni et al. (ICCV 2017) adapt a network on confidence-filtered SGM disparities; here the teacher
-is the project's OpenCV SGBM (:func:`ninet.predict.sgbm.sgbm_disparity`: its uniqueness ratio 10,
+is the project's OpenCV SGBM (:func:`ninet.models.sgbm.sgbm_disparity`: its uniqueness ratio 10,
 speckle filter and internal one-pixel left-right tolerance; :func:`ninet.pseudo_labels.sgbm_proxy`
 runs it), and a pixel is kept only where
 
 1. SGBM gives the left view a disparity ``d_L(x)``;
 2. SGBM run on the mirrored pair gives the right view one, ``d_R``, at the pixel ``x − d_L(x)`` lands on;
-3. the two agree, ``|d_L(x) − d_R(x − d_L(x))| ≤`` :data:`LR_MAX_DIFF_PX`
-   (:func:`ninet.data.occlusion.lr_occlusion`, the same check that derives occlusion ground truth).
+3. the two agree, ``|d_L(x) − d_R(x − d_L(x))| ≤`` :data:`ninet.models.sgbm.LR_MAX_DIFF_PX`
+   (:func:`ninet.models.sgbm.checked_sgbm`, with the band match's check,
+   :func:`ninet.models.left_right.left_right_consistent`).
 
 A proxy folder (``ninet proxies SPEC -o DIR``) holds one KITTI-format 16-bit PNG per pair (d · 256,
 0 = no proxy) and :data:`INDEX` (JSON: the teacher's settings, and per pair the left and right image
@@ -31,44 +32,9 @@ from ninet.errors import DataError
 
 #: the proxy folder's index file
 INDEX = "proxies.json"
-#: a left-right check keeps a pixel whose two SGBM disparities differ by at most this, px
-LR_MAX_DIFF_PX = 1.0
 #: the format of :data:`INDEX`
 INDEX_VERSION = 1
 SPLITS = ("all",)
-
-
-def consistent(
-    left_disparity: np.ndarray, left_valid: np.ndarray, right_disparity: np.ndarray, right_valid: np.ndarray,
-    max_diff: float = LR_MAX_DIFF_PX,
-) -> np.ndarray:  # fmt: skip
-    """Left pixels whose disparity the right view's confirms: (H, W) bool.
-
-    x is kept when ``left_valid(x)``, the pixel round(x − d_L(x)) lies in the image and is
-    ``right_valid`` there, and |d_L(x) − d_R(round(x − d_L(x)))| ≤ ``max_diff``.
-
-    Args:
-        left_disparity, right_disparity: (H, W) pixels; the right map indexed in right-view columns.
-        left_valid, right_valid: (H, W) bool.
-        max_diff: pixels.
-
-    Example:
-        >>> d_l = np.array([[0.0, 0.0, 2.0, 2.0, 2.0]])  # background at x = 0, 1; an object at 2…4
-        >>> d_r = np.array([[2.0, 2.0, 2.0, 0.0, 0.0]])  # the right view sees the object 2 px to the left
-        >>> ok = np.ones((1, 5), bool)
-        >>> consistent(d_l, ok, d_r, ok).astype(int).tolist()  # the background x = 0, 1 is hidden there
-        [[0, 0, 1, 1, 1]]
-    """
-    from ninet.data.occlusion import lr_occlusion
-
-    left_valid, right_valid = np.asarray(left_valid, bool), np.asarray(right_valid, bool)
-    h, w = left_valid.shape
-    landing = np.round(np.arange(w)[None, :] - np.where(left_valid, left_disparity, 0))
-    inside = (landing >= 0) & (landing <= w - 1)
-    rows = np.broadcast_to(np.arange(h)[:, None], (h, w))
-    lands_on_valid = inside & right_valid[rows, np.clip(landing, 0, w - 1).astype(np.int64)]
-    failed = lr_occlusion(left_disparity, left_valid, right_disparity, right_valid, threshold=max_diff)
-    return left_valid & lands_on_valid & ~failed
 
 
 def write_index(root: Path, teacher: dict[str, Any], pairs: list[dict[str, Any]]) -> Path:

@@ -10,6 +10,7 @@ window follows the network's surface, slanted where it is), aggregated along fou
 Hirschmüller's SGM (Eq. B2), with the band moving with c(p) from pixel to pixel, and the winner of the
 summed costs refined by a parabola (Eq. B3):
 
+    c(p)      = round(d_S(p)) where d_S(p) exists and |d_S(p) − d_0(p)| > g, else round(d_0(p))               (B0)
     C(p, k)   = 1 − ZNCC over q ∈ w(p) of (I_l(q), I_r(q − c(q) − k)),                  k = −r … r    (B1)
     L_r(p, k) = C(p, k) + min(L_r(q, k'), L_r(q, k' ± 1) + P1, min_j L_r(q, j) + P2) − min_j L_r(q, j),
                 q = p − r, k' = k + c(p) − c(q)  (the same disparity c(p) + k at q)                   (B2)
@@ -30,6 +31,14 @@ the right view is matched by the same Eq. B1–B4 on the mirrored pair, around t
 (:mod:`ninet.models.left_right`), and a pixel whose right match does not point back within t px (occluded in
 the right view, or a wrong match) takes the same fill, with confidence 0. It doubles the cost of the band.
 
+Eq. B0 (``sgbm_gap`` = g > 0) centres the band on a classical full-range match where one exists and the network
+disagrees with it: d_S is OpenCV SGBM's left disparity where SGBM on the mirrored pair confirms it
+(:func:`ninet.models.sgbm.checked_sgbm`, within 1 px). The network's 1/8 estimate misses some surfaces by more
+than r (a near, weakly textured wall, a thin object), and there no match in its band can be right; where SGBM has
+checked a disparity there, the band starts from it. Elsewhere (SGBM's holes, and where the two agree within g) the
+band stays on the network's estimate. On the validation sets g = 1 px moves the band on about 15 % of the pixels
+(``docs/adaptation.md``, v16); two SGBM runs add about 0.2 s at 576×960.
+
 Outside the band the network's estimate bounds the search: SGBM's gross errors (wrong repeats,
 low texture) are mostly outside it. Candidates below disparity 0 cost :data:`IMPOSSIBLE`; those that
 fall off the right image's left edge are compared with its first column repeated, as the warp gives it
@@ -47,6 +56,7 @@ import torch.nn.functional as F
 from ninet.models import kernels
 from ninet.models.fill import background_fill
 from ninet.models.left_right import forward_warp, left_right_consistent
+from ninet.models.sgbm import sgbm_prior
 
 #: the cost of a candidate below disparity 0 (ZNCC costs are in [0, 2])
 IMPOSSIBLE = 4.0
@@ -183,6 +193,13 @@ def uniqueness_confidence(summed: torch.Tensor, best: torch.Tensor | None = None
     return margin / (margin + UNIQUENESS_HALF)
 
 
+def classical_centre(estimate: torch.Tensor, classical: torch.Tensor, gap: float) -> torch.Tensor:
+    """Eq. B0 before rounding: the classical disparity (B, 1, H, W, NaN where it has none) where it differs from
+    the estimate (B, 1, H, W) by more than ``gap`` px, else the estimate."""
+    use = torch.isfinite(classical) & ((classical - estimate).abs() > gap)
+    return torch.where(use, classical, estimate)
+
+
 def match_band(left: torch.Tensor, right: torch.Tensor, centre: torch.Tensor, radius: int, window: int,
                p1: float, p2: float) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
     """Eq. B1–B4 on (B, 1, H, W) grey views around the integer band centres: the matched disparity and its confidence."""
@@ -194,9 +211,10 @@ def match_band(left: torch.Tensor, right: torch.Tensor, centre: torch.Tensor, ra
 @torch.compiler.disable  # a Python loop over every row and column: compiled, it would unroll thousands of steps
 def band_sgm(
     left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor, radius: int, window: int, p1: float, p2: float,
-    fill: float = 0.0, lr_check: float = 0.0,
+    fill: float = 0.0, lr_check: float = 0.0, sgbm_gap: float = 0.0, max_disp: float = 192,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Eq. B1–B6: the disparity re-matched in the band c ± r, c = round(disparity), and its confidence.
+    """Eq. B0–B6: the disparity re-matched in the band c ± r, c = round(disparity) (or SGBM's, Eq. B0), and
+    its confidence.
 
     Args:
         left, right: (B, 3, H, W) RGB in [0, 1].
@@ -205,6 +223,9 @@ def band_sgm(
         fill: τ of Eq. B5, the confidence below which a pixel takes its row's background fill; 0: none.
         lr_check: Eq. B6's threshold, pixels: the right view is matched too and a pixel whose two matches
             disagree by more takes the background fill, with confidence 0; 0: no check.
+        sgbm_gap: g of Eq. B0, pixels: the band is centred on SGBM's left-right-checked disparity where it
+            differs from ``disparity`` by more; 0: always on ``disparity``.
+        max_disp: SGBM's search range for Eq. B0, pixels.
 
     Returns:
         (B, 1, H, W) float32 disparity, pixels, and (B, 1, H, W) confidence in [0, 1) (0 where the estimate
@@ -213,7 +234,10 @@ def band_sgm(
     with torch.autocast(left.device.type, enabled=False), torch.no_grad():
         estimate = disparity.float()
         finite = torch.isfinite(estimate)
-        centre = torch.where(finite, estimate, torch.zeros_like(estimate)).round()
+        centre = torch.where(finite, estimate, torch.zeros_like(estimate))
+        if sgbm_gap > 0:  # Eq. B0
+            centre = classical_centre(centre, sgbm_prior(left, right, max_disp), sgbm_gap)
+        centre = centre.round()
         grey_left, grey_right = grey(left), grey(right)
         matched, confidence = match_band(grey_left, grey_right, centre, radius, window, p1, p2)
         keep = finite

@@ -208,10 +208,10 @@ class NINet(nn.Module):
 
     def band_match(self, left: torch.Tensor, right: torch.Tensor, disparity: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """d_0 (B, 1, H, W) re-matched on the images (B, 3, H, W) in [0, 1] in the band round(d_0) ± r, and
-        the match's confidence (B, 1, H, W), which replaces c_0 (Eq. B1–B6)."""
+        the match's confidence (B, 1, H, W), which replaces c_0 (Eq. B0–B6)."""
         c = self.config
         return band_sgm(left, right, disparity, c.band_sgm_radius, c.band_sgm_window, c.band_sgm_p1, c.band_sgm_p2,
-                        c.band_sgm_fill, c.band_sgm_lr_check)
+                        c.band_sgm_fill, c.band_sgm_lr_check, c.band_sgm_sgbm_gap, c.max_disp)
 
     def disparity_normals(self, disparity: torch.Tensor) -> torch.Tensor:
         """The normals (B, 3, H, W) of a disparity (B, 1, H, W, px) after a Gaussian of ``disparity_normal_sigma``,

@@ -29,8 +29,9 @@ def band_options(config: dict[str, Any]) -> dict[str, Any] | None:
     if not config.get("band_sgm_radius"):
         return None
     options = {key: config[f"band_sgm_{key}"] for key in ("radius", "window", "p1", "p2")}
-    # a config from before Eq. B5 / B6 has neither
-    return options | {key: float(config.get(f"band_sgm_{key}") or 0.0) for key in ("fill", "lr_check")}
+    # a config from before Eq. B0 / B5 / B6 has none of them
+    options |= {key: float(config.get(f"band_sgm_{key}") or 0.0) for key in ("fill", "lr_check", "sgbm_gap")}
+    return options | {"max_disp": config.get("max_disp") or 192}
 
 
 def normal_sigma(config: dict[str, Any]) -> float:
@@ -154,7 +155,7 @@ class OnnxPredictor:
         out = self.run_padded(l, r)
         disparity = out["disparity"][0, :, :h, :w]
         confidence = out["confidence"][0, :, :h, :w] if "confidence" in out else None
-        if self.band is not None:  # Eq. B1–B6 on the unpadded views, as NINet.forward runs it
+        if self.band is not None:  # Eq. B0–B6 on the unpadded views, as NINet.forward runs it
             disparity, confidence = band_match(left, right, disparity, self.band)
         normals = np.ascontiguousarray(out["normals"][0, :, :h, :w].transpose(1, 2, 0)) if "normals" in out else None
         if self.normal_sigma:  # as NINet.forward: the normals of the disparity itself, after the band

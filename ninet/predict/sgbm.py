@@ -9,50 +9,18 @@ was filled (its mean is the raw density).
 
 from __future__ import annotations
 
-import math
 import time
 
-import cv2
 import numpy as np
 import torch
 
-from ninet.errors import DataError
 from ninet.io.prediction import Prediction
 from ninet.models.fill import background_fill
+from ninet.models.sgbm import search_range, sgbm_disparity
 from ninet.predict.base import check_max_disp, check_pair, to_uint8
 
 #: the search range when none is given, pixels
 DEFAULT_MAX_DISP = 192
-
-
-def sgbm_disparity(left: np.ndarray, right: np.ndarray, max_disp: int = 192, block: int = 5) -> tuple[np.ndarray, np.ndarray]:
-    """OpenCV StereoSGBM (3-way) with the usual KITTI settings.
-
-    Args:
-        left, right: (H, W, 3) uint8 RGB, rectified.
-        max_disp: disparity search range in pixels (rounded up to a multiple of 16).
-        block: matching block size (odd).
-
-    Returns:
-        disparity (H, W) float32 pixels (0 where invalid) and valid (H, W) bool.
-    """
-    num = int(np.ceil(max_disp / 16) * 16)
-    matcher = cv2.StereoSGBM_create(
-        minDisparity=0,
-        numDisparities=num,
-        blockSize=block,
-        P1=8 * 3 * block * block,
-        P2=32 * 3 * block * block,
-        disp12MaxDiff=1,
-        uniquenessRatio=10,
-        speckleWindowSize=100,
-        speckleRange=2,
-        mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
-    )
-    grey = lambda image: cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY)  # noqa: E731
-    raw = matcher.compute(grey(left), grey(right)).astype(np.float32) / 16.0
-    valid = raw > 0
-    return np.where(valid, raw, 0).astype(np.float32), valid
 
 
 def fill_holes(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
@@ -65,19 +33,6 @@ def fill_holes(disparity: np.ndarray, valid: np.ndarray) -> np.ndarray:
     d = torch.from_numpy(np.ascontiguousarray(disparity, dtype=np.float32))[None, None]
     filled = background_fill(d, torch.from_numpy(np.ascontiguousarray(valid, dtype=bool))[None, None])
     return filled[0, 0].numpy()
-
-
-def search_range(max_disp: float, width: int) -> int:
-    """SGBM's ``numDisparities``: ``max_disp`` rounded up to a multiple of 16, kept below the image width
-    as OpenCV requires.
-
-    Raises:
-        DataError: the image is too narrow (≤ 16 px) for any search range.
-    """
-    search = min(16 * math.ceil(max_disp / 16), 16 * ((width - 1) // 16))
-    if search < 16:
-        raise DataError(f"{width} px wide, too narrow for SGBM (at least 17 px)")
-    return search
 
 
 class SGBMPredictor:

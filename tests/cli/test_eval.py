@@ -109,3 +109,25 @@ def test_nonsense_options_are_refused_in_one_line(monkeypatch, capsys, fixtures,
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and fragment in err and "Traceback" not in err, err
     assert snapshot(tmp_path) == {}  # no CSV written
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--breakdown-png", "{tmp}/errors.jpg"], "unsupported breakdown picture extension '.jpg'; supported: .png"),
+    (["--csv", "{tmp}"], "is a folder, expected the name of a CSV file to write"),
+    (["--csv", "{tmp}/rows.csv/x.csv", "--breakdown"], "cannot write:"),
+])  # fmt: skip
+def test_unwritable_outputs_are_refused_before_any_pair_is_evaluated(monkeypatch, capsys, fixtures, tmp_path, args, fragment):
+    import ninet.eval
+    import ninet.eval.breakdown
+
+    def never(*_, **__):
+        raise AssertionError("evaluated before the outputs were checked")
+
+    monkeypatch.setattr(ninet.eval, "evaluate", never)
+    monkeypatch.setattr(ninet.eval.breakdown, "evaluate_breakdown", never)
+    (tmp_path / "rows.csv").write_text("kept\n")  # a file where a folder would have to be
+    spec = f"middlebury:{fixtures / 'middlebury2001_2003' / 'tsukuba'}"
+    code = run_cli(monkeypatch, [spec, "--method", "sgbm", *[a.format(tmp=tmp_path) for a in args]])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and fragment in err and "Traceback" not in err, err
+    assert (tmp_path / "rows.csv").read_text() == "kept\n" and sorted(p.name for p in tmp_path.iterdir()) == ["rows.csv"]

@@ -1,4 +1,4 @@
-"""SGBM teacher proxies: the left-right check against a naive loop, proxies of a pair of known
+"""SGBM teacher proxies (their left-right check: tests/models/test_sgbm.py): proxies of a pair of known
 disparity, the proxy folder's index, ``proxy:DIR`` as a dataset, and ``ninet proxies``."""
 
 from __future__ import annotations
@@ -10,36 +10,11 @@ import pytest
 from typer.testing import CliRunner
 
 from ninet import io
-from ninet.data.proxies import INDEX, consistent, proxies, read_index
+from ninet.data.proxies import INDEX, proxies, read_index
 from ninet.pseudo_labels import sgbm_proxy
 from ninet.data.spec import open_dataset
 from ninet.errors import DataError
 from ninet_cli.main import app, main
-
-
-def _naive_consistent(d_l, v_l, d_r, v_r, max_diff):
-    h, w = d_l.shape
-    out = np.zeros((h, w), bool)
-    for y in range(h):
-        for x in range(w):
-            if not v_l[y, x]:
-                continue
-            xr = int(np.round(x - d_l[y, x]))
-            if 0 <= xr < w and v_r[y, xr] and abs(d_l[y, x] - d_r[y, xr]) <= max_diff:
-                out[y, x] = True
-    return out
-
-
-@pytest.mark.parametrize("seed", range(4))
-@pytest.mark.parametrize("max_diff", [0.5, 1.0, 3.0])
-def test_consistent_equals_a_naive_loop(seed, max_diff):
-    rng = np.random.default_rng(seed)
-    h, w = 7, 23
-    d_l = rng.uniform(0, 9, (h, w)).round(1)
-    d_r = np.where(rng.random((h, w)) < 0.5, d_l, rng.uniform(0, 9, (h, w)))  # half the pixels agree where they land
-    v_l, v_r = rng.random((h, w)) < 0.8, rng.random((h, w)) < 0.8
-    got = consistent(d_l, v_l, d_r, v_r, max_diff)
-    np.testing.assert_array_equal(got, _naive_consistent(d_l, v_l, d_r, v_r, max_diff))
 
 
 def _shifted_pair(d: int, h: int = 96, w: int = 160, seed: int = 0):

@@ -10,6 +10,7 @@ from ninet.models.band_sgm import (
     UNIQUENESS_HALF,
     aggregate_path,
     band_sgm,
+    classical_centre,
     semi_global_cost,
     subpixel_winner,
     uniqueness_confidence,
@@ -197,6 +198,37 @@ def test_the_left_right_check_fills_the_pixels_whose_right_match_does_not_point_
     torch.testing.assert_close(checked_confidence, torch.where(consistent, confidence, torch.zeros_like(confidence)))
 
 
+def test_the_classical_centre_replaces_the_estimate_only_where_it_exists_and_disagrees_by_more_than_the_gap():
+    estimate = torch.tensor([[[[10.0, 10.0, 10.0, 10.0, 10.0]]]])
+    classical = torch.tensor([[[[float("nan"), 10.5, 11.5, 40.0, 8.0]]]])
+    got = classical_centre(estimate, classical, 1.0)  # Eq. B0: |1.5|, |30| and |-2| exceed 1 px; 0.5 does not
+    assert got[0, 0, 0].tolist() == [10.0, 10.0, 11.5, 40.0, 8.0]
+    assert classical_centre(estimate, classical, 100.0)[0, 0, 0].tolist() == [10.0] * 5
+
+
+def test_the_band_starts_from_sgbm_where_the_estimate_is_further_off_than_the_band_reaches():
+    """Eq. B0: an estimate 14 px off, outside a 4 px band, is found again once the band is centred on SGBM's
+    checked disparity; the result is the band match around that centre (its composition)."""
+    from ninet.models.sgbm import sgbm_prior
+
+    h, w, shift = 48, 128, 16
+    base = ((torch.from_numpy(textured(h, w + shift, 7)).float() - 0.5) * 2 + 0.5).clamp(0, 1)  # SGBM's contrast
+    left, right = base[:, :w], base[:, shift:]  # right(x) = base(x + 16): left(x) = right(x − 16)
+    left, right = (v.expand(1, 3, h, w).contiguous() for v in (left, right))
+    estimate = torch.full((1, 1, h, w), float(shift - 14))
+    options = dict(radius=4, window=5, p1=0.5, p2=4.0)
+    plain, _ = band_sgm(left, right, estimate, **options)
+    centred, _ = band_sgm(left, right, estimate, **options, sgbm_gap=1.0, max_disp=32)
+    interior = (slice(None), slice(None), slice(6, -6), slice(shift + 8, -6))
+    assert float((plain[interior] - shift).abs().min()) > 8  # the band around the estimate cannot reach 16 px
+    prior = sgbm_prior(left, right, 32)
+    found, checked = (centred[interior] - shift).abs() < 0.5, torch.isfinite(prior[interior])
+    assert float(checked.float().mean()) > 0.5 and float(found[checked].float().mean()) > 0.95
+    assert float(found.float().mean()) > 0.75  # SGBM's holes keep the estimate's band, SGM's paths carry some
+    expected, _ = band_sgm(left, right, classical_centre(estimate, prior, 1.0), **options)
+    torch.testing.assert_close(centred, expected)
+
+
 def test_the_model_matches_its_output_in_the_band_at_inference_only():
     torch.manual_seed(0)
     plain = ninet.create_model("arl-ndp", max_disp=64).eval()
@@ -230,6 +262,8 @@ def test_the_model_matches_its_output_in_the_band_at_inference_only():
         ({"band_sgm_lr_check": -1.0}, "band_sgm_lr_check must be in 0…8.0 px"),
         ({"band_sgm_lr_check": float("nan")}, "band_sgm_lr_check must be in 0…8.0 px"),
         ({"band_sgm_fill": -0.1}, r"band_sgm_fill must be in \[0, 1\)"),
+        ({"band_sgm_sgbm_gap": -1.0}, "band_sgm_sgbm_gap must be finite and ≥ 0 px"),
+        ({"band_sgm_sgbm_gap": float("inf")}, "band_sgm_sgbm_gap must be finite and ≥ 0 px"),
     ],
 )
 def test_invalid_band_options_are_refused(options, message):

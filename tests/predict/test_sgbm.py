@@ -3,7 +3,6 @@ import pytest
 
 from ninet.errors import DataError
 from ninet.predict import SGBMPredictor, fill_holes, open_predictor, sgbm_disparity
-from ninet.predict.sgbm import search_range
 
 
 def test_fill_holes_equals_row_loop():
@@ -23,20 +22,6 @@ def test_fill_holes_equals_row_loop():
             assert got[y, x] == (min(left + right) if left + right else median)
 
 
-def test_sgbm_recovers_a_constant_shift():
-    rng = np.random.default_rng(0)
-    texture = (rng.random((120, 260, 3)) * 255).astype(np.uint8)
-    import cv2
-
-    texture = cv2.GaussianBlur(texture, (3, 3), 0)
-    right = texture[:, 20:220]
-    left = texture[:, 8:208]  # left(x) = texture(x + 8) = right(x − 12)
-    disparity, valid = sgbm_disparity(left, right, max_disp=32)
-    interior = valid[:, 40:-10]
-    assert interior.mean() > 0.8
-    assert np.median(np.abs(disparity[:, 40:-10][interior] - 12)) < 0.5
-
-
 def test_predictor_is_sgbm_with_holes_filled_and_says_where_it_estimated():
     rng = np.random.default_rng(1)
     import cv2
@@ -52,8 +37,6 @@ def test_predictor_is_sgbm_with_holes_filled_and_says_where_it_estimated():
     assert np.array_equal(again.disparity, prediction.disparity)
 
 
-def test_search_range_is_a_multiple_of_16_below_the_width():
-    assert search_range(192, 1242) == 192 and search_range(100, 1242) == 112
-    assert search_range(192, 96) == 80  # OpenCV needs numDisparities < the image width
+def test_a_pair_too_narrow_for_sgbm_is_refused():
     with pytest.raises(DataError, match="too narrow for SGBM"):
         SGBMPredictor().predict(np.zeros((20, 16, 3), np.uint8), np.zeros((20, 16, 3), np.uint8))
