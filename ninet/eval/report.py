@@ -67,7 +67,8 @@ class EvalReport:
         totals: ``{region: {metric: value}}`` over every evaluated image (regions with pixels only).
         rows: one :class:`ImageRow` per evaluated image, in dataset order.
         skipped: pairs left out, with the reason (no ground truth).
-        normal_source: ``"network"``, ``"disparity"`` (normals of the predicted disparity) or None
+        normal_source: ``"network"``, ``"disparity"`` (normals of the predicted disparity, σ 0),
+            ``"disparity σ S px"`` (the network's, its disparity's after a Gaussian of S px) or None
             (no normal ground truth).
         density: raw SGBM density over every evaluated image (pixel-weighted), None for the network.
         confidence: :func:`ninet.eval.confidence.summary` over every image with a confidence map, else None.

@@ -35,7 +35,8 @@ Decisions, stated once:
 - **Normals**: where the sample has normal ground truth, the angular error of the network's
   normals, or of the normals of the predicted disparity (:func:`ninet.disparity_normals.normals_from_disparity`,
   the operator the ground truth of real datasets comes from) for SGBM and models without a normal
-  branch; ``EvalReport.normal_source`` says which. Every image also gets the **spread** of those
+  branch; ``EvalReport.normal_source`` says which (``"disparity σ S px"`` where the network's own are its
+  disparity's, ``disparity_normal_sigma``). Every image also gets the **spread** of those
   normals (:func:`ninet.eval.angles.normal_spread`, the median angle to their mean direction, on the
   evaluated pixels) and of the ground truth's where there is one: a constant normal map spreads 0°.
 - **Confidence**: where the method returns one (the network's confidence head; SGBM's 1 where it matched,
@@ -226,7 +227,8 @@ def evaluate(
             border, border_source = disparity_discontinuities(sample.disparity, sample.valid, border_px), "gt-jumps"
         regions = region_masks(evaluated, occlusion, border, sample.masks.get("obj_map"))
         normal_args: dict[str, Any] = {}
-        normal_source, own_valid = "network", None
+        own_valid = None  # the network's normals: its normal branch's, or its disparity's own after a Gaussian
+        normal_source = f"disparity σ {predictor.normal_sigma:g} px" if predictor.normal_sigma else "network"
         if pred_normals is None:  # SGBM, or a model without a normal branch: the normals of its disparity
             from ninet.disparity_normals import normals_from_disparity
 

@@ -87,7 +87,7 @@ def checked_sgbm(left: np.ndarray, right: np.ndarray, max_disp: float, max_diff:
     mirrored, v_mirrored = sgbm_disparity(np.ascontiguousarray(right[:, ::-1]), np.ascontiguousarray(left[:, ::-1]), search)
     as_map = lambda d, v: torch.from_numpy(np.where(v, d, np.nan).astype(np.float32))[None, None]  # noqa: E731
     d_l, d_r = as_map(d_left, v_left), as_map(np.ascontiguousarray(mirrored[:, ::-1]), np.ascontiguousarray(v_mirrored[:, ::-1]))
-    lands = np.round(np.arange(left.shape[1]) - d_left) >= 0  # x − d_L(x) inside the right view
+    lands = np.arange(left.shape[1]) - np.round(d_left) >= 0  # x − round(d_L(x)) inside the right view
     keep = lands & left_right_consistent(d_l, d_r, max_diff)[0, 0].numpy()
     return np.where(keep, d_left, np.nan).astype(np.float32)
 

@@ -25,12 +25,15 @@ class Predictor(Protocol):
         device: where it runs ("cpu", or a ``torch.device``).
         precision: "fp32", "bf16", "fp16", or None where the word does not apply (SGBM).
         notice: a line worth telling the user (e.g. "no native bf16: running in fp32"), or None.
+        normal_sigma: where the prediction's normals are its own disparity's (``disparity_normal_sigma``), the
+            σ px of the Gaussian before them; 0: the network's normal branch, or no normals (SGBM).
     """
 
     source: str
     device: object
     precision: str | None
     notice: str | None
+    normal_sigma: float
 
     def predict(self, left: np.ndarray, right: np.ndarray) -> Prediction:
         """``left``, ``right``: (H, W, 3) uint8, or float in [0, 1], RGB of one size → its :class:`Prediction`."""

@@ -128,6 +128,11 @@ class NetworkPredictor:
             source += f" with {describe_options(overrides)}"
         return cls(model, source, **options)
 
+    @property
+    def normal_sigma(self) -> float:
+        """The model's ``disparity_normal_sigma`` (px; 0: its normals are the normal branch's)."""
+        return float(self.model.config.disparity_normal_sigma)
+
     @classmethod
     def untrained(cls, variant: str, width: str | float = "lite", **options) -> "NetworkPredictor":
         """Random weights of ``variant`` at ``width`` (same cost as trained ones: for timing and tests).

@@ -43,14 +43,15 @@ class SGBMPredictor:
             None: :data:`DEFAULT_MAX_DISP`.
 
     Attributes:
-        source, device, precision, notice: "OpenCV SGBM, holes filled", "cpu", None (no precision to
-            choose), None.
+        source, device, precision, notice, normal_sigma: "OpenCV SGBM, holes filled", "cpu", None (no
+            precision to choose), None, 0 (no normals).
     """
 
     source = "OpenCV SGBM, holes filled"
     device = "cpu"
     precision = None
     notice = None
+    normal_sigma = 0.0
 
     def __init__(self, max_disp: float | None = None):
         self.max_disp = check_max_disp(max_disp)

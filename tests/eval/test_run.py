@@ -236,3 +236,9 @@ def test_bundled_default_checkpoint_and_network_normals(monkeypatch, fixtures, t
     assert str(path) in r.checkpoint and "variant r" in r.checkpoint and finite(r.epe)
     assert r.normal_source == "network"  # variant r has the normal branch
     assert 0 <= r.totals["all"]["normal_median"] <= 180 and r.totals["all"]["normal_pixels"] > 0
+
+
+def test_the_normals_of_a_model_that_derives_them_from_its_disparity_are_named_so(fixtures, tmp_path):
+    path = ninet.save_checkpoint(tmp_path / "r.safetensors", ninet.create_model("r", width=0.125, disparity_normal_sigma=3.0))
+    r = evaluate(f"middlebury:{fixtures / 'middlebury2001_2003' / 'tsukuba'}", path)
+    assert r.normal_source == "disparity σ 3 px" and r.totals["all"]["normal_pixels"] > 0
