@@ -8,6 +8,13 @@ multiplier; the other variants need less (baseline lite: 389 MB at 576×960), so
 bound for them. Around the network, a prediction at full size (inputs, disparity, normals, confidence,
 the pictures drawn from them) adds :data:`FULL_SIZE_BYTES_PER_PX`.
 
+The band match after the network (``band_sgm_radius`` r > 0, :mod:`ninet.models.band_sgm`) runs once the
+network's features are freed, so a pass needs the larger of the two. Measured the same way (fp32, 1152×1920,
+the band alone with its left-right check: 1056, 1737, 2472, 3247 MB added at r = 8, 16, 24, 32), it grows by
+:data:`BAND_BYTES_PER_PX_PER_CANDIDATE` for each of its 2r + 1 candidates on top of
+:data:`BAND_BYTES_PER_PX` (its views, centres and outputs, and the network's outputs it runs beside); the
+bundled model's whole ``predict`` adds 2963 MB there, against 2188 MB with ``band_sgm_radius=0``.
+
 The available memory is ``MemAvailable`` of ``/proc/meminfo`` on the CPU (None where it cannot be read:
 no guard), the free memory of the GPU (``torch.cuda.mem_get_info`` plus what torch's cache holds free).
 """
@@ -21,6 +28,8 @@ GB = 1e9
 LITE_BYTES_PER_MPX, FULL_BYTES_PER_MPX = 0.8e9, 1.8e9
 #: what one forward pass adds on top of its per-pixel cost (buffers, oneDNN primitives), bytes
 FIXED_BYTES = 0.2e9
+#: the band match's memory per pixel of the input, bytes: a fixed part and one per band candidate
+BAND_BYTES_PER_PX, BAND_BYTES_PER_PX_PER_CANDIDATE = 330.0, 21.0
 #: bytes per pixel of the full-size arrays around the network: uint8 inputs and their float copies,
 #: disparity + normals + confidence (float32) and the pictures drawn from them
 FULL_SIZE_BYTES_PER_PX = 64
@@ -35,10 +44,17 @@ def bytes_per_megapixel(width_multiplier: float) -> float:
     return max(LITE_BYTES_PER_MPX - 0.25 * slope, LITE_BYTES_PER_MPX + (width_multiplier - 0.25) * slope)
 
 
-def forward_bytes(height: int, width: int, width_multiplier: float, multiple: int = 64) -> float:
-    """Estimated memory of one forward pass on an H×W pair (padded up to ``multiple``), bytes."""
+def band_bytes_per_megapixel(radius: int) -> float:
+    """Memory the band match of radius r (px; 0: none) adds per megapixel, bytes (0 for r = 0)."""
+    return 0.0 if radius <= 0 else 1e6 * (BAND_BYTES_PER_PX + BAND_BYTES_PER_PX_PER_CANDIDATE * (2 * radius + 1))
+
+
+def forward_bytes(height: int, width: int, width_multiplier: float, multiple: int = 64, band_radius: int = 0) -> float:
+    """Estimated memory of one forward pass on an H×W pair (padded up to ``multiple``), bytes: the network's, or
+    the band match's of ``band_radius`` after it where that is larger."""
     padded = math.ceil(height / multiple) * multiple * math.ceil(width / multiple) * multiple
-    return FIXED_BYTES + padded / 1e6 * bytes_per_megapixel(width_multiplier)
+    rate = max(bytes_per_megapixel(width_multiplier), band_bytes_per_megapixel(band_radius))
+    return FIXED_BYTES + padded / 1e6 * rate
 
 
 def full_size_bytes(height: int, width: int) -> float:

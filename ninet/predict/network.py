@@ -154,7 +154,8 @@ class NetworkPredictor:
         from ninet.predict.memory import available_bytes
 
         config = self.model.config
-        return plan_tiles(height, width, self.tile, config.width_multiplier, config.max_disp, available_bytes(self.device))
+        return plan_tiles(height, width, self.tile, config.width_multiplier, config.max_disp, available_bytes(self.device),
+                          band_radius=config.band_sgm_radius)  # fmt: skip
 
     def predict(self, left: np.ndarray, right: np.ndarray) -> Prediction:
         """``left``, ``right``: (H, W, 3) uint8, or float in [0, 1], RGB of the same size → :class:`Prediction`.

@@ -136,23 +136,25 @@ class TilePlan:
                 f" of {w}×{h} (+ margins; ≈ {gigabytes(self.tile_needed)} at a time)")  # fmt: skip
 
 
-def _tile_cost(height: int, width: int, core: tuple[int, int], left_margin: int, context: int, multiplier: float) -> float:
+def _tile_cost(height: int, width: int, core: tuple[int, int], left_margin: int, context: int, multiplier: float,
+               band_radius: int = 0) -> float:  # fmt: skip
     """Memory of the largest crop of a grid (an interior tile: every margin inside the image), bytes."""
     crop_h = min(height, core[0] + 2 * context + 2 * ALIGN)
     crop_w = min(width, core[1] + left_margin + context + 2 * ALIGN)
-    return forward_bytes(crop_h, crop_w, multiplier)
+    return forward_bytes(crop_h, crop_w, multiplier, band_radius=band_radius)
 
 
-def _downscale_hint(height: int, width: int, multiplier: float, budget: float) -> str:
+def _downscale_hint(height: int, width: int, multiplier: float, budget: float, band_radius: int = 0) -> str:
     factor = 2
-    while factor < 64 and forward_bytes(height // factor, width // factor, multiplier) + full_size_bytes(height // factor, width // factor) > budget:
+    while factor < 64 and (forward_bytes(height // factor, width // factor, multiplier, band_radius=band_radius)
+                           + full_size_bytes(height // factor, width // factor)) > budget:  # fmt: skip
         factor += 1
     return (f"downscale both views by {factor} (to {width // factor}×{height // factor}) and multiply the"
             f" disparity by {factor}")  # fmt: skip
 
 
 def plan_tiles(height: int, width: int, mode: str | tuple[int, int], width_multiplier: float, max_disp: int,
-               available: float | None, context: int = CONTEXT_PX) -> TilePlan:  # fmt: skip
+               available: float | None, context: int = CONTEXT_PX, band_radius: int = 0) -> TilePlan:  # fmt: skip
     """How to run an H×W pair within ``available`` bytes.
 
     Args:
@@ -163,6 +165,7 @@ def plan_tiles(height: int, width: int, mode: str | tuple[int, int], width_multi
         max_disp: the model's disparity range, pixels: how far left of its core a crop reaches (+ context).
         available: bytes the run may use; None: unknown, so no guard and no automatic tiling.
         context: margin around every core, pixels.
+        band_radius: the model's ``band_sgm_radius`` (its band match's memory, :mod:`ninet.predict.memory`).
 
     Raises:
         DataError: one line naming the size, the estimate and the available memory, with how to
@@ -171,19 +174,20 @@ def plan_tiles(height: int, width: int, mode: str | tuple[int, int], width_multi
     """
     mode = parse_tile(mode)
     left_margin = _up(max_disp + context, ALIGN)
-    needed = forward_bytes(height, width, width_multiplier) + full_size_bytes(height, width)
+    needed = forward_bytes(height, width, width_multiplier, band_radius=band_radius) + full_size_bytes(height, width)
     whole = TilePlan(height, width, (Tile((0, height, 0, width), (0, height, 0, width)),), None, needed, None, available)
     size = f"{width}×{height}"
     have = gigabytes(available) if available is not None else "?"
     if mode == "off" or (mode == "auto" and (available is None or needed <= HEADROOM * available)):
         if available is not None and needed > available:
             raise DataError(f"{size}: the pair needs ≈ {gigabytes(needed)} untiled but {have} is available; run it in"
-                            f" tiles (ninet infer --tile auto) or {_downscale_hint(height, width, width_multiplier, HEADROOM * available)}")  # fmt: skip
+                            f" tiles (ninet infer --tile auto) or {_downscale_hint(height, width, width_multiplier, HEADROOM * available, band_radius)}")  # fmt: skip
         return whole
     around = full_size_bytes(height, width)
     if mode != "auto":
         tiles = tile_grid(height, width, mode, left_margin, context)
-        cost = max(forward_bytes(t.crop[1] - t.crop[0], t.crop[3] - t.crop[2], width_multiplier) for t in tiles) + around
+        cost = max(forward_bytes(t.crop[1] - t.crop[0], t.crop[3] - t.crop[2], width_multiplier, band_radius=band_radius)
+                   for t in tiles) + around  # fmt: skip
         if available is not None and cost > available:
             raise DataError(f"{size}: tiles of {mode[1]}×{mode[0]} need ≈ {gigabytes(cost)} each but {have} is available;"
                             " choose smaller tiles (--tile) or --tile auto")  # fmt: skip
@@ -197,13 +201,13 @@ def plan_tiles(height: int, width: int, mode: str | tuple[int, int], width_multi
             count = math.ceil(height / core_h) * math.ceil(width / core_w)
             if count < 2 or (best is not None and count > best[0]):
                 continue
-            cost = _tile_cost(height, width, (core_h, core_w), left_margin, context, width_multiplier)
+            cost = _tile_cost(height, width, (core_h, core_w), left_margin, context, width_multiplier, band_radius)
             if cost <= budget and (best is None or (count, cost) < best[:2]):
                 best = (count, cost, (core_h, core_w))
     if best is None:
-        smallest = _tile_cost(height, width, (ALIGN, ALIGN), left_margin, context, width_multiplier) + around
+        smallest = _tile_cost(height, width, (ALIGN, ALIGN), left_margin, context, width_multiplier, band_radius) + around
         raise DataError(f"{size}: the pair needs ≈ {gigabytes(needed)} and even {ALIGN}×{ALIGN} tiles need"
-                        f" ≈ {gigabytes(smallest)}, but {have} is available; {_downscale_hint(height, width, width_multiplier, HEADROOM * available)}")  # fmt: skip
+                        f" ≈ {gigabytes(smallest)}, but {have} is available; {_downscale_hint(height, width, width_multiplier, HEADROOM * available, band_radius)}")  # fmt: skip
     _, cost, core = best
     return TilePlan(height, width, tuple(tile_grid(height, width, core, left_margin, context)), core, needed,
                     cost + around, available)  # fmt: skip

@@ -30,3 +30,20 @@ def test_available_memory_is_meminfo_or_unknown(tmp_path):
 
 def test_gigabytes():
     assert memory.gigabytes(12.34e9) == "12.3 GB" and memory.gigabytes(0.612e9) == "0.61 GB" and memory.gigabytes(35e6) == "35 MB"
+
+
+@pytest.mark.parametrize("radius, measured_gb", [
+    (0, 2.188),   # the bundled model with --set band_sgm_radius=0, fp32: memory added by one predict call
+    (24, 2.963),  # the bundled model (band_sgm_radius 24, with its left-right check)
+])  # fmt: skip
+def test_the_estimate_with_the_band_match_is_within_15_percent_of_the_measurements(radius, measured_gb):
+    estimate = (memory.forward_bytes(1152, 1920, 0.25, band_radius=radius) + memory.full_size_bytes(1152, 1920)) / 1e9
+    assert estimate == pytest.approx(measured_gb, rel=0.15)
+
+
+def test_the_band_match_costs_its_own_rate_where_it_exceeds_the_network():
+    mpx = 1152 * 1920 / 1e6
+    band = memory.BAND_BYTES_PER_PX + memory.BAND_BYTES_PER_PX_PER_CANDIDATE * 49  # r = 24: 49 candidates
+    assert memory.forward_bytes(1152, 1920, 0.25, band_radius=24) == pytest.approx(memory.FIXED_BYTES + mpx * band * 1e6)
+    assert memory.forward_bytes(1152, 1920, 1.0, band_radius=4) == memory.forward_bytes(1152, 1920, 1.0)  # full width: the network's
+    assert memory.band_bytes_per_megapixel(0) == 0.0

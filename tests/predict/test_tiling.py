@@ -97,3 +97,14 @@ def test_tiled_network_stays_close_to_the_untiled_one(kitti_pair):
     diff = np.abs(tiled - whole)
     # measured: mean 0.062 px, 0.91 % of pixels > 1 px, max 2.9 px
     assert diff.mean() < 0.15 and (diff > 1).mean() < 0.03, (diff.mean(), (diff > 1).mean())
+
+
+def test_a_pair_whose_band_match_would_not_fit_is_tiled_though_the_network_alone_would():
+    from ninet.predict import memory
+
+    network_only = memory.forward_bytes(4000, 6000, 0.25) + memory.full_size_bytes(4000, 6000)
+    with_band = memory.forward_bytes(4000, 6000, 0.25, band_radius=24) + memory.full_size_bytes(4000, 6000)
+    available = (network_only + with_band) / 2 / memory.HEADROOM  # room for the network, not for the band
+    assert not plan_tiles(4000, 6000, "auto", 0.25, 192, available=available).tiled
+    plan = plan_tiles(4000, 6000, "auto", 0.25, 192, available=available, band_radius=24)
+    assert plan.tiled and plan.needed == pytest.approx(with_band) and plan.tile_needed <= memory.HEADROOM * available
