@@ -183,7 +183,7 @@ def test_the_left_right_check_fills_the_pixels_whose_right_match_does_not_point_
 
     h, w = 24, 64
     far, near = torch.from_numpy(textured(h, w + 16, 2)).float(), torch.from_numpy(textured(h, w + 16, 3)).float()
-    left, right = far[:, 2 : w + 2].clone(), far[:, :w].clone()  # the far plane at 2 px
+    left, right = far[:, :w].clone(), far[:, 2 : w + 2].clone()  # right(x) = far(x + 2): the far plane at 2 px
     left[:, 30:42], right[:, 22:34] = near[:, 30:42], near[:, 30:42]  # a near block at 8 px hides far pixels
     left, right = (v.expand(1, 3, h, w).contiguous() for v in (left, right))
     prior = torch.full((1, 1, h, w), 3.0)
@@ -194,6 +194,8 @@ def test_the_left_right_check_fills_the_pixels_whose_right_match_does_not_point_
     mirrored, _ = band_sgm(right.flip(-1), left.flip(-1), moved.flip(-1), radius=8, window=5, p1=0.5, p2=4.0)
     consistent = left_right_consistent(plain, mirrored.flip(-1), 0.5)
     assert 0 < int((~consistent).sum()) < 0.6 * h * w
+    assert float((~consistent)[..., 23:27].float().mean()) > 0.9  # far pixels 24…29 the block hides from the right view
+    assert float((~consistent)[..., 45:].float().mean()) < 0.05  # the far plane both views see
     torch.testing.assert_close(checked, background_fill(plain, consistent, ~consistent))
     torch.testing.assert_close(checked_confidence, torch.where(consistent, confidence, torch.zeros_like(confidence)))
 
