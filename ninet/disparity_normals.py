@@ -37,6 +37,13 @@ _KERNELS: dict[str, tuple[list[list[float]], float]] = {
 }
 
 
+def _kernel(kernel: str) -> tuple[list[list[float]], float]:
+    """The x-derivative values and weight of a kernel name. Raises ConfigError for an unknown one."""
+    if kernel not in _KERNELS:
+        raise ConfigError(f"unknown gradient kernel '{kernel}'; known kernels: {', '.join(_KERNELS)}")
+    return _KERNELS[kernel]
+
+
 def gradient_kernels(
     kernel: str = "scharr", normalised: bool = True, dtype: torch.dtype = torch.float32, device=None
 ) -> torch.Tensor:
@@ -54,9 +61,7 @@ def gradient_kernels(
     Raises:
         ConfigError: for an unknown kernel name, listing the known ones.
     """
-    if kernel not in _KERNELS:
-        raise ConfigError(f"unknown gradient kernel '{kernel}'; known kernels: {', '.join(_KERNELS)}")
-    values, weight = _KERNELS[kernel]
+    values, weight = _kernel(kernel)
     kx = torch.tensor(values, dtype=dtype, device=device)
     if normalised:
         kx = kx / weight
@@ -69,9 +74,8 @@ def kernel_gain(kernel: str = "scharr", normalised: bool = True) -> float:
     Raises:
         ConfigError: for an unknown kernel name.
     """
-    if kernel not in _KERNELS:
-        raise ConfigError(f"unknown gradient kernel '{kernel}'; known kernels: {', '.join(_KERNELS)}")
-    return 1.0 if normalised else _KERNELS[kernel][1]
+    weight = _kernel(kernel)[1]
+    return 1.0 if normalised else weight
 
 
 def valid_mask(disparity: torch.Tensor, valid: torch.Tensor | None) -> torch.Tensor:
@@ -139,8 +143,6 @@ def normals_from_disparity(
     up = torch.zeros_like(n)
     up[:, 2] = 1.0
     return torch.where(normal_valid, n, up), normal_valid
-
-
 
 
 def gaussian_smooth(disparity: torch.Tensor, sigma: float) -> torch.Tensor:

@@ -24,16 +24,15 @@ import torch
 from ninet.config import NORMAL_DISPLAY_GAIN
 from ninet.disparity_normals import gaussian_smooth, normals_from_disparity, surface_normals
 from ninet.eval import evaluate
-from ninet.geometry import rescale_normals
+from ninet.eval.angles import normal_angles
 
 SETS = {"middlebury2005_2006": "middlebury:{}/middlebury2005_2006", "drivingstereo": "drivingstereo:{}/drivingstereo"}
 
 
 def display_angles(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Degrees between two (1, 3, H, W) true-derivative normal maps, measured at the display gain."""
-    p = rescale_normals(pred.double(), 1.0, NORMAL_DISPLAY_GAIN, axis=1)
-    t = rescale_normals(target.double(), 1.0, NORMAL_DISPLAY_GAIN, axis=1)
-    return torch.rad2deg(torch.acos((p * t).sum(1).clamp(-1.0, 1.0)))[0]
+    """Degrees between two (1, 3, H, W) true-derivative normal maps, measured at the display gain:
+    :func:`ninet.eval.angles.normal_angles` of maps declared at gain 1/G, which it scales by G before the angle."""
+    return normal_angles(pred[0], target[0], 1.0 / NORMAL_DISPLAY_GAIN, 1.0 / NORMAL_DISPLAY_GAIN)
 
 
 def main() -> None:
