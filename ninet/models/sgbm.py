@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
 import torch
 
@@ -34,6 +33,8 @@ def sgbm_disparity(left: np.ndarray, right: np.ndarray, max_disp: int = 192, blo
     Returns:
         disparity (H, W) float32 pixels (0 where invalid) and valid (H, W) bool.
     """
+    import cv2  # here, not at import: ninet.models loads this module, and most of its users never run SGBM
+
     num = int(np.ceil(max_disp / 16) * 16)
     matcher = cv2.StereoSGBM_create(
         minDisparity=0,
